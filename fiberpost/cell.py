@@ -12,6 +12,7 @@ import numpy as np
 
 from .errors import CellError
 from .geometry import frame
+from .mesh import read_stl
 
 _ROBOT_KEYS = {"urdf", "flange", "joints", "ik", "base", "opw", "planar"}
 _OPW_KEYS = {"a1", "a2", "b", "c1", "c2", "c3", "c4", "offsets", "signs"}
@@ -19,7 +20,7 @@ _TABLES: dict[str, set[str]] = {
     "robot": _ROBOT_KEYS,
     "positioner": {"base", "axis", "a", "d"},
     "tool": {"tcp", "task_alignment", "mass_kg", "cog"},
-    "part": {"mount", "shape", "radius", "length"},
+    "part": {"mount", "shape", "radius", "length", "mesh", "mesh_units"},
     "planning": {"step_deg", "default_task", "singularity_margin_deg", "shoulder_margin_mm"},
     "process": {"layup_speed_mm_s", "path_tolerance_mm", "approach_mm"},
     "controller": {"vendor", "program", "signals", "unit"},
@@ -32,6 +33,8 @@ _TABLES: dict[str, set[str]] = {
 _TOP_KEYS = {"name", "description", "limits", "collision", *_TABLES}
 _LIMIT_KEYS = {"min", "max", "velocity", "acceleration"}
 _IK_SOLVERS = ("opw", "planar2r")
+MESH_UNITS = {"mm": 0.001, "m": 1.0}
+"""Units an STL file may be written in (``mesh_units``); STL files carry none, so mm unless told."""
 
 
 @dataclass(frozen=True)
@@ -74,11 +77,18 @@ class PlanarParameters:
 
 @dataclass(frozen=True)
 class Part:
-    """The workpiece on the positioner; a cylinder lies along workpiece X from 0 to length."""
+    """The workpiece on the positioner; a cylinder lies along workpiece X from 0 to length.
+
+    A mesh part (an STL file in the workpiece frame, ``mesh_scale`` metres per
+    file unit) has as radius and length those of the smallest such cylinder
+    around it: its largest distance from workpiece X and its largest x.
+    """
 
     shape: str
     radius: float
     length: float
+    mesh: Path | None = None
+    mesh_scale: float = 0.001
 
 
 @dataclass(frozen=True, eq=False)
@@ -218,6 +228,15 @@ class _Reader:
             raise self.fail(key, f"must be a path, got {value!r}")
         return (self.path.parent / value).resolve()
 
+    def mesh(self, table: dict[str, Any], tname: str) -> tuple[Path, float]:
+        """A table's ``mesh`` (STL path, relative to the cell file) and ``mesh_units`` ("mm" or "m") as the
+        path and metres per file unit."""
+        path = self.path_to(self.get(table, tname, "mesh"), self.name(tname, "mesh"))
+        units = table.get("mesh_units", "mm")
+        if units not in MESH_UNITS:
+            raise self.fail(self.name(tname, "mesh_units"), f"unknown unit {units!r} (known: mm, m)")
+        return path, MESH_UNITS[units]
+
     def known_keys(self, table: dict[str, Any], tname: str, allowed: set[str]) -> None:
         unknown = sorted(set(table) - allowed)
         if unknown:
@@ -299,13 +318,22 @@ def load_cell(path: str | Path, check_kinematics: bool = True) -> Cell:
     part = None
     if part_table:
         shape = r.string(part_table, "part", "shape")
-        if shape != "cylinder":
-            raise r.fail("[part] shape", f"unknown shape {shape!r} (known: cylinder)")
-        part = Part(
-            shape=shape,
-            radius=r.number(part_table, "part", "radius", positive=True) / 1000.0,
-            length=r.number(part_table, "part", "length", positive=True) / 1000.0,
-        )
+        if shape == "cylinder":
+            part = Part(
+                shape=shape,
+                radius=r.number(part_table, "part", "radius", positive=True) / 1000.0,
+                length=r.number(part_table, "part", "length", positive=True) / 1000.0,
+            )
+        elif shape == "mesh":
+            for key in ("radius", "length"):
+                if key in part_table:
+                    raise r.fail(f"[part] {key}", "a mesh part takes its size from the mesh; remove the key")
+            mesh_path, scale = r.mesh(part_table, "part")
+            vertices = read_stl(mesh_path, scale).vertices
+            part = Part(shape, float(np.max(np.hypot(vertices[:, 1], vertices[:, 2]))),
+                        float(max(np.max(vertices[:, 0]), 0.0)), mesh_path, scale)
+        else:
+            raise r.fail("[part] shape", f"unknown shape {shape!r} (known: cylinder, mesh)")
 
     limits = _parse_limits(r, len(joints))
 
@@ -363,21 +391,34 @@ def load_cell(path: str | Path, check_kinematics: bool = True) -> Cell:
 
 
 def _parse_collision(r: _Reader) -> dict[str, Any]:
-    """[collision]: clearance_mm, floor_z_mm, head = { radius, length } (mm, along the flange Z), and
-    [[collision.fixtures]] boxes { name, frame = "world" | "workpiece", xyz, abc, size } (mm, deg)."""
+    """[collision]: clearance_mm, floor_z_mm, head = { radius, length } (mm, along the flange Z), roller =
+    { radius, width } (mm, at the TCP), self_collision (bool), allowed = [[body, body], ...] and
+    [[collision.fixtures]] { name, frame = "world" | "workpiece", xyz, abc, shape = "box" | "cylinder" |
+    "sphere" | "mesh" with size | radius, length | radius | mesh, mesh_units } (mm, deg)."""
     table = r.table("collision", required=False)
-    r.known_keys(table, "collision", {"clearance_mm", "floor_z_mm", "head", "fixtures"})
+    r.known_keys(table, "collision", {"clearance_mm", "floor_z_mm", "head", "roller", "self_collision", "allowed",
+                                      "fixtures"})
     out: dict[str, Any] = {}
     if "clearance_mm" in table:
         out["clearance_mm"] = r.number(table, "collision", "clearance_mm", non_negative=True)
     if "floor_z_mm" in table:
         out["floor_z_mm"] = r.number(table, "collision", "floor_z_mm")
-    if "head" in table:
-        head = table["head"]
-        if not isinstance(head, dict):
-            raise r.fail("[collision] head", "must be { radius = mm, length = mm }")
-        r.known_keys(head, "collision.head", {"radius", "length"})
-        out["head"] = {k: r.number(head, "collision.head", k, positive=True) for k in ("radius", "length")}
+    for key, sizes in (("head", ("radius", "length")), ("roller", ("radius", "width"))):
+        if key in table:
+            entry = table[key]
+            if not isinstance(entry, dict):
+                raise r.fail(f"[collision] {key}", f"must be {{ {sizes[0]} = mm, {sizes[1]} = mm }}")
+            r.known_keys(entry, f"collision.{key}", set(sizes))
+            out[key] = {k: r.number(entry, f"collision.{key}", k, positive=True) for k in sizes}
+    if "self_collision" in table:
+        if not isinstance(table["self_collision"], bool):
+            raise r.fail("[collision] self_collision", f"must be true or false, got {table['self_collision']!r}")
+        out["self_collision"] = table["self_collision"]
+    allowed = table.get("allowed", [])
+    if not isinstance(allowed, list) or any(
+            not isinstance(p, list) or len(p) != 2 or not all(isinstance(n, str) and n for n in p) for p in allowed):
+        raise r.fail("[collision] allowed", f"must be a list of body-name pairs [[\"a\", \"b\"], ...], got {allowed!r}")
+    out["allowed"] = [list(p) for p in allowed]
     fixtures = table.get("fixtures", [])
     if not isinstance(fixtures, list):
         raise r.fail("[collision] fixtures", "must be an array of tables [[collision.fixtures]]")
@@ -386,19 +427,34 @@ def _parse_collision(r: _Reader) -> dict[str, Any]:
         key = f"collision.fixtures[{n}]"
         if not isinstance(fixture, dict):
             raise r.fail(f"[{key}]", "must be a table")
-        r.known_keys(fixture, key, {"name", "frame", "xyz", "abc", "size"})
+        shape = fixture.get("shape", "box")
+        sizes = _FIXTURE_SIZES.get(shape)
+        if sizes is None:
+            raise r.fail(f"[{key}] shape", f"unknown shape {shape!r} (known: {', '.join(_FIXTURE_SIZES)})")
+        r.known_keys(fixture, key, {"name", "frame", "xyz", "abc", "shape", *sizes})
         where = fixture.get("frame", "world")
         if where not in ("world", "workpiece"):
             raise r.fail(f"[{key}] frame", f"must be \"world\" or \"workpiece\", got {where!r}")
-        size = r.vector(r.get(fixture, key, "size"), f"[{key}] size", 3)
-        if np.any(size <= 0):
-            raise r.fail(f"[{key}] size", f"must be positive, got {size.tolist()}")
-        out["fixtures"].append({
-            "name": str(fixture.get("name", f"fixture {n + 1}")), "frame": where, "size": size.tolist(),
-            "xyz": r.vector(fixture.get("xyz", [0, 0, 0]), f"[{key}] xyz", 3).tolist(),
-            "abc": r.vector(fixture.get("abc", [0, 0, 0]), f"[{key}] abc", 3).tolist(),
-        })
+        entry = {"name": str(fixture.get("name", f"fixture {n + 1}")), "frame": where, "shape": shape,
+                 "xyz": r.vector(fixture.get("xyz", [0, 0, 0]), f"[{key}] xyz", 3).tolist(),
+                 "abc": r.vector(fixture.get("abc", [0, 0, 0]), f"[{key}] abc", 3).tolist()}
+        if shape == "box":
+            size = r.vector(r.get(fixture, key, "size"), f"[{key}] size", 3)
+            if np.any(size <= 0):
+                raise r.fail(f"[{key}] size", f"must be positive, got {size.tolist()}")
+            entry["size"] = size.tolist()
+        elif shape == "mesh":
+            mesh_path, scale = r.mesh(fixture, key)
+            read_stl(mesh_path, scale)
+            entry.update(mesh=str(mesh_path), mesh_scale=scale)
+        else:
+            entry.update({k: r.number(fixture, key, k, positive=True) for k in sizes})
+        out["fixtures"].append(entry)
     return out
+
+
+_FIXTURE_SIZES = {"box": ("size",), "cylinder": ("radius", "length"), "sphere": ("radius",),
+                  "mesh": ("mesh", "mesh_units")}
 
 
 def _parse_limits(r: _Reader, dof: int) -> tuple[AxisLimit, ...]:

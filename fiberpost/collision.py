@@ -1,11 +1,25 @@
-"""The collision scene (eq. 9) with python-fcl: robot links from the URDF's collision elements, the placement
-head on the flange, the part on the positioner, fixtures and the floor from the cell file."""
+"""The collision scene (eq. 9) with python-fcl.
+
+Robot bodies: the URDF's collision elements (cylinder, sphere, box, STL
+mesh), the placement head and the compaction roller on the flange.
+Obstacles: the part on the positioner (cylinder or STL mesh), fixtures and
+the floor from the cell file. Pairs checked: every robot body against every
+obstacle, and robot bodies against each other (self-collision) unless their
+links are adjacent; pairs in ``[collision] allowed`` (and the roller with the
+part) are never checked.
+
+Adjacent links: links joined by a fixed joint are one rigid body, links
+without collision geometry are merged into their parent (a wrist's bodiless
+intermediate link), and two bodies are adjacent when one moving joint joins
+their merged links.
+"""
 
 from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -14,25 +28,66 @@ from .errors import CellError
 from .geometry import frame, rot_x, rot_y, rot_z, transform
 from .kinematics import workpiece_in_world
 from .kinematics.urdf import joint_q_indices, load_model
-
+from .mesh import read_stl
 
 DEFAULT_CLEARANCE_MM = 10.0
+EDGE_STEP_MIN = 0.002
+"""m: the smallest interpolation step of :meth:`Scene.edge_samples` (used when the clearance is below it)."""
 
 
 @dataclass(frozen=True, eq=False)
 class Body:
     """A collision shape: its name, what carries it (a URDF link, "flange", "world" or "workpiece"), its pose
-    there (4x4) and the fcl geometry."""
+    there (4x4), the fcl geometry and a bounding sphere (centre in the shape's own frame, radius), m."""
 
     name: str
     carrier: str
     local: np.ndarray
     geometry: object
+    center: np.ndarray
+    radius: float
+    shape: str = ""
+    size: dict | None = None
+
+    def lowest_z(self, poses: np.ndarray) -> np.ndarray:
+        """The lowest world z (m) of the body at world poses (N, 4, 4) of its shape frame."""
+        rot, z = poses[:, :3, :3], poses[:, 2, 3]
+        if self.shape == "sphere":
+            return z - self.size["radius"]
+        if self.shape == "cylinder":
+            a_z = np.abs(rot[:, 2, 2])
+            return z - self.size["length"] / 2 * a_z - self.size["radius"] * np.sqrt(np.maximum(0.0, 1 - a_z ** 2))
+        if self.shape == "box":
+            return z - np.abs(rot[:, 2, :]) @ (np.asarray(self.size["size"]) / 2)
+        vertices = self.size["triangles"].reshape(-1, 3)
+        return np.min(rot[:, 2, :] @ vertices.T, axis=1) + z
+
+
+def _body(name: str, carrier: str, local: np.ndarray, shape: str, size: dict) -> Body:
+    """A body of a primitive (box: size (3,), cylinder: radius, length along local Z, sphere: radius) or mesh
+    (triangles (M, 3, 3) in the local frame), all centred on the local origin except the mesh."""
+    import fcl
+
+    center = np.zeros(3)
+    if shape == "box":
+        geo, radius = fcl.Box(*size["size"]), float(np.linalg.norm(size["size"]) / 2)
+    elif shape == "cylinder":
+        geo, radius = fcl.Cylinder(size["radius"], size["length"]), math.hypot(size["radius"], size["length"] / 2)
+    elif shape == "sphere":
+        geo, radius = fcl.Sphere(size["radius"]), size["radius"]
+    else:
+        triangles = size["triangles"]
+        vertices = triangles.reshape(-1, 3)
+        geo = fcl.BVHModel()
+        geo.beginModel(len(vertices), len(triangles))
+        geo.addSubModel(vertices, np.arange(len(vertices)).reshape(-1, 3))
+        geo.endModel()
+        center = (vertices.min(axis=0) + vertices.max(axis=0)) / 2
+        radius = float(np.max(np.linalg.norm(vertices - center, axis=-1)))
+    return Body(name, carrier, local, geo, center, radius, shape, size)
 
 
 def _urdf_bodies(cell: Cell) -> list[Body]:
-    import fcl
-
     bodies = []
     root = ET.parse(cell.urdf).getroot()
     for link in root.findall("link"):
@@ -45,94 +100,286 @@ def _urdf_bodies(cell: Cell) -> list[Body]:
             shape = geometry[0] if geometry is not None and len(geometry) else None
             if shape is None:
                 continue
+            name = f"{link.get('name')}" + (f"#{n}" if n else "")
+            where = f"{cell.urdf}: link {link.get('name')}"
             if shape.tag == "cylinder":
-                geo = fcl.Cylinder(float(shape.get("radius")), float(shape.get("length")))
+                size = {"radius": float(shape.get("radius")), "length": float(shape.get("length"))}
             elif shape.tag == "sphere":
-                geo = fcl.Sphere(float(shape.get("radius")))
+                size = {"radius": float(shape.get("radius"))}
             elif shape.tag == "box":
-                geo = fcl.Box(*[float(v) for v in shape.get("size").split()])
+                size = {"size": np.array([float(v) for v in shape.get("size").split()])}
+            elif shape.tag == "mesh":
+                filename = shape.get("filename", "")
+                if "://" in filename:
+                    raise CellError(f"{where}: mesh {filename!r}: only paths relative to the URDF are supported "
+                                    "(no package:// or file:// URLs)")
+                scale = np.array([float(v) for v in shape.get("scale", "1 1 1").split()])
+                size = {"triangles": read_stl(Path(cell.urdf).parent / filename, scale).triangles}
             else:
-                raise CellError(f"{cell.urdf}: link {link.get('name')}: collision geometry <{shape.tag}> is not "
-                                "supported (cylinder, sphere, box)")
-            bodies.append(Body(f"{link.get('name')}" + (f"#{n}" if n else ""), link.get("name"), local, geo))
+                raise CellError(f"{where}: collision geometry <{shape.tag}> is not supported (cylinder, sphere, box, "
+                                "mesh)")
+            bodies.append(_body(name, link.get("name"), local, shape.tag if shape.tag != "mesh" else "mesh", size))
     return bodies
+
+
+def _link_groups(cell: Cell, carriers: set[str]) -> tuple[dict[str, str], set[frozenset[str]]]:
+    """Each URDF link's merged link (fixed joints and bodiless links merged into the parent) and the adjacent
+    pairs of merged links (one moving joint apart)."""
+    root = ET.parse(cell.urdf).getroot()
+    parent_of = {}
+    moving = {}
+    for joint in root.findall("joint"):
+        child, parent = joint.find("child").get("link"), joint.find("parent").get("link")
+        parent_of[child] = parent
+        moving[child] = joint.get("type") != "fixed"
+    links = [link.get("name") for link in root.findall("link")]
+
+    def has_geometry(link: str) -> bool:
+        return link in carriers or any(parent_of.get(c) == link and not moving[c] and has_geometry(c)
+                                       for c in parent_of)
+
+    group = {}
+
+    def merged(link: str) -> str:
+        if link not in group:
+            parent = parent_of.get(link)
+            if parent is None:
+                group[link] = link
+            elif not moving[link] or not has_geometry(link):
+                group[link] = merged(parent)
+            else:
+                group[link] = link
+        return group[link]
+
+    for link in links:
+        merged(link)
+    adjacent = {frozenset((group[c], group[p])) for c, p in parent_of.items() if moving[c]}
+    return group, adjacent
 
 
 @dataclass(frozen=True, eq=False)
 class Scene:
-    """Moving bodies (robot links, head) and obstacles (part, fixtures, floor); ``clearance`` in m."""
+    """Moving bodies (robot links, head, roller), obstacles (part, fixtures) and the body pairs checked
+    (indices into robot + obstacles); the floor, a plane at ``floor_z``, is checked in closed form against
+    the robot bodies ``floor_bodies``; ``clearance`` in m."""
 
     cell: Cell
     robot: tuple[Body, ...]
     obstacles: tuple[Body, ...]
     clearance: float
+    pairs: np.ndarray
+    motion_radius: np.ndarray
+    floor_z: float | None = None
+    floor_bodies: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
 
-    def distances(self, q: np.ndarray) -> tuple[np.ndarray, list[str]]:
-        """Smallest distance (m) between any robot body and any obstacle for axis values q (N, axes), and the
-        pair it occurs between, per configuration (negative or 0 when they touch)."""
-        import fcl
+    @property
+    def bodies(self) -> tuple[Body, ...]:
+        return self.robot + self.obstacles
+
+    def pair_names(self) -> list[str]:
+        bodies = self.bodies
+        return [f"{bodies[a].name} / {bodies[b].name}" for a, b in self.pairs]
+
+    def poses(self, q: np.ndarray) -> np.ndarray:
+        """World poses (N, bodies, 4, 4) of every body for axis values q (N, axes)."""
         import pinocchio as pin
 
         cell = self.cell
         model = load_model(cell.urdf)
         data = model.createData()
         idx = joint_q_indices(model, cell.joints)
-        frame_ids = {b.carrier: model.getFrameId(b.carrier if b.carrier != "flange" else cell.flange)
-                     for b in self.robot}
-        robot_objects = [fcl.CollisionObject(b.geometry) for b in self.robot]
-        obstacle_objects = [fcl.CollisionObject(b.geometry) for b in self.obstacles]
-        world = workpiece_in_world(cell, q[:, -1])
-        request = fcl.DistanceRequest()
+        frame_ids = [model.getFrameId(b.carrier if b.carrier != "flange" else cell.flange) for b in self.robot]
+        local = np.stack([b.local for b in self.robot]) if self.robot else np.zeros((0, 4, 4))
+        out = np.empty((len(q), len(self.bodies), 4, 4))
         full = pin.neutral(model)
-        out = np.empty(len(q))
-        pairs = []
+        links = np.empty((len(self.robot), 4, 4))
         for n, config in enumerate(q):
             full[idx] = config[:-1]
             pin.framesForwardKinematics(model, data, full)
-            for body, obj in zip(self.robot, robot_objects):
-                pose = cell.robot_base @ data.oMf[frame_ids[body.carrier]].homogeneous @ body.local
-                obj.setTransform(fcl.Transform(pose[:3, :3], pose[:3, 3]))
-            for body, obj in zip(self.obstacles, obstacle_objects):
-                pose = (world[n] if body.carrier == "workpiece" else np.eye(4)) @ body.local
-                obj.setTransform(fcl.Transform(pose[:3, :3], pose[:3, 3]))
-            best, pair = math.inf, ""
-            for rb, ro in zip(self.robot, robot_objects):
-                for ob, oo in zip(self.obstacles, obstacle_objects):
-                    d = fcl.distance(ro, oo, request, fcl.DistanceResult())
-                    if d < best:
-                        best, pair = d, f"{rb.name} / {ob.name}"
+            for b, fid in enumerate(frame_ids):
+                links[b] = data.oMf[fid].homogeneous
+            out[n, :len(self.robot)] = cell.robot_base @ links @ local
+        world = workpiece_in_world(cell, q[:, -1])
+        for b, body in enumerate(self.obstacles, start=len(self.robot)):
+            out[:, b] = (world if body.carrier == "workpiece" else np.eye(4)) @ body.local
+        return out
+
+    def distances(self, q: np.ndarray, cutoff: float = math.inf) -> tuple[np.ndarray, list[str]]:
+        """Smallest distance (m) over the checked pairs for axis values q (N, axes), and that pair, per
+        configuration (0 or negative when they touch).
+
+        Pairs are computed nearest bounding spheres first and skipped once
+        their spheres' gap exceeds the smallest distance found, so the result
+        is exact below ``cutoff``; a configuration whose smallest distance is at
+        or above it gets some value at or above it (the pair "" when no pair's
+        bounding spheres came that close).
+        """
+        import fcl
+
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        bodies = self.bodies
+        poses = self.poses(q)
+        centers = np.einsum("nbij,bj->nbi", poses[:, :, :3, :3], np.stack([b.center for b in bodies])) \
+            + poses[:, :, :3, 3]
+        radii = np.array([b.radius for b in bodies])
+        a, b = self.pairs[:, 0], self.pairs[:, 1]
+        gap = np.linalg.norm(centers[:, a] - centers[:, b], axis=-1) - radii[a] - radii[b]       # (N, P)
+        order = np.argsort(gap, axis=1, kind="stable")
+        objects = [fcl.CollisionObject(body.geometry) for body in bodies]
+        request = fcl.DistanceRequest()
+        names = self.pair_names()
+        floor = np.full(len(q), math.inf)
+        floor_body = np.zeros(len(q), dtype=np.int64)
+        if self.floor_z is not None and len(self.floor_bodies):
+            heights = np.stack([self.robot[i].lowest_z(poses[:, i]) for i in self.floor_bodies], axis=1)
+            floor_body = self.floor_bodies[np.argmin(heights, axis=1)]
+            floor = heights.min(axis=1) - self.floor_z
+        out = np.empty(len(q))
+        pairs = []
+        for n in range(len(q)):
+            best, pair = float(floor[n]), f"{bodies[floor_body[n]].name} / floor" if floor[n] < math.inf else ""
+            placed = set()
+            for p in order[n]:
+                if gap[n, p] >= min(best, cutoff):
+                    if best >= cutoff and best > gap[n, p]:
+                        best, pair = float(gap[n, p]), ""
+                    break
+                for body in self.pairs[p]:
+                    if body not in placed:
+                        placed.add(body)
+                        objects[body].setTransform(fcl.Transform(poses[n, body, :3, :3], poses[n, body, :3, 3]))
+                d = fcl.distance(objects[a[p]], objects[b[p]], request, fcl.DistanceResult())
+                if d < best:
+                    best, pair = float(d), names[p]
             out[n] = best
             pairs.append(pair)
         return out, pairs
 
+    def edge_samples(self, q_from: np.ndarray, q_to: np.ndarray) -> np.ndarray:
+        """Configurations strictly between q_from and q_to (axis values, linear in joint space) so that no
+        point of any body moves more than the step (the clearance, at least 2 mm) relative to any other body
+        between consecutive configurations.
+
+        The bound: a point at distance r from a joint's axis moves r |dq|
+        for a rotation dq, and r is at most ``motion_radius`` of that joint
+        (the joint origins' distances down the chain, plus the farthest
+        bounding sphere beyond; for E1 the workpiece bodies' distance from
+        the positioner axis), so a point moves at most sum_j R_j |dq_j|.
+        With every sample at least the clearance c apart and a step of
+        s <= c, two bodies are at least c - s / 2 >= c / 2 apart anywhere on
+        the motion: they never touch.
+        """
+        step = max(self.clearance, EDGE_STEP_MIN)
+        travel = float(np.sum(self.motion_radius * np.abs(np.asarray(q_to) - np.asarray(q_from))))
+        count = math.ceil(travel / step)
+        u = np.arange(1, count)[:, None] / count
+        return q_from + u * (np.asarray(q_to) - q_from)
+
+
+def _motion_radius(cell: Cell, robot: list[Body], obstacles: list[Body]) -> np.ndarray:
+    """R_j (m) per axis: the farthest any robot body point can be from joint j's axis (bound along the chain),
+    and for E1 the farthest workpiece body point from the positioner axis."""
+    import pinocchio as pin
+
+    model = load_model(cell.urdf)
+    data = model.createData()
+    q0 = pin.neutral(model)
+    pin.framesForwardKinematics(model, data, q0)
+    joint_ids = [model.getJointId(name) for name in cell.joints]
+    origin = {j: data.oMi[j].translation for j in range(model.njoints)}
+    radius = np.zeros(len(cell.joints) + 1)
+    for body in robot:
+        fid = model.getFrameId(body.carrier if body.carrier != "flange" else cell.flange)
+        joint = model.frames[fid].parentJoint if hasattr(model.frames[fid], "parentJoint") else model.frames[fid].parent
+        center = data.oMf[fid].homogeneous @ body.local @ np.append(body.center, 1.0)
+        reach = float(np.linalg.norm(center[:3] - origin[joint])) + body.radius
+        while joint > 0:                       # up the chain: add each link's length
+            if joint in joint_ids:
+                a = joint_ids.index(joint)
+                radius[a] = max(radius[a], reach)
+            parent = model.parents[joint]
+            reach += float(np.linalg.norm(origin[joint] - origin[parent])) if parent > 0 else 0.0
+            joint = parent
+    h = 1e-6
+    w0, w1 = workpiece_in_world(cell, np.array([0.0, h]))
+    for body in obstacles:
+        if body.carrier == "workpiece":
+            c = body.local @ np.append(body.center, 1.0)
+            moved = np.linalg.norm((w1 @ c)[:3] - (w0 @ c)[:3]) / h
+            radius[-1] = max(radius[-1], moved + body.radius)
+    return radius
+
 
 def scene_for(cell: Cell) -> Scene | None:
     """The cell's scene, or None when neither its URDF nor its [collision] table gives any geometry."""
-    import fcl
-
     table = cell.collision
     robot = _urdf_bodies(cell)
     head = table.get("head")
     if head:
-        radius, length = float(head["radius"]) / 1000.0, float(head["length"]) / 1000.0
-        robot.append(Body("head", "flange", transform(None, [0, 0, length / 2]), fcl.Cylinder(radius, length)))
+        radius, length = head["radius"] / 1000.0, head["length"] / 1000.0
+        robot.append(_body("head", "flange", transform(None, [0, 0, length / 2]), "cylinder",
+                           {"radius": radius, "length": length}))
+    roller = table.get("roller")
+    if roller:
+        # Its axis along the tool Y (across the course), touching the part at the TCP from the flange side.
+        radius, width = roller["radius"] / 1000.0, roller["width"] / 1000.0
+        local = cell.tcp @ transform(rot_x(math.pi / 2), [0, 0, -radius])
+        robot.append(_body("roller", "flange", local, "cylinder", {"radius": radius, "length": width}))
     obstacles = []
-    if cell.part is not None and cell.part.shape == "cylinder":
+    part = cell.part
+    if part is not None and part.shape == "cylinder":
         # Along workpiece X from 0 to length; fcl's cylinder is along its Z, centred.
-        local = transform(rot_y(math.pi / 2), [cell.part.length / 2, 0, 0])
-        obstacles.append(Body("part", "workpiece", local, fcl.Cylinder(cell.part.radius, cell.part.length)))
-    for n, fixture in enumerate(table.get("fixtures", [])):
-        size = np.array(fixture["size"], dtype=float) / 1000.0
-        local = frame(np.array(fixture.get("xyz", [0, 0, 0]), dtype=float) / 1000.0,
-                      np.radians(np.array(fixture.get("abc", [0, 0, 0]), dtype=float)))
-        obstacles.append(Body(fixture.get("name", f"fixture {n + 1}"), fixture.get("frame", "world"), local,
-                              fcl.Box(*size)))
-    if "floor_z_mm" in table:
-        z = float(table["floor_z_mm"]) / 1000.0
-        obstacles.append(Body("floor", "world", transform(None, [0, 0, z - 0.5]), fcl.Box(40.0, 40.0, 1.0)))
-    if not robot or not obstacles:
+        local = transform(rot_y(math.pi / 2), [part.length / 2, 0, 0])
+        obstacles.append(_body("part", "workpiece", local, "cylinder", {"radius": part.radius, "length": part.length}))
+    elif part is not None and part.shape == "mesh":
+        obstacles.append(_body("part", "workpiece", np.eye(4), "mesh",
+                               {"triangles": read_stl(part.mesh, part.mesh_scale).triangles}))
+    for fixture in table.get("fixtures", []):
+        local = frame(np.array(fixture["xyz"], dtype=float) / 1000.0, np.radians(np.array(fixture["abc"], dtype=float)))
+        shape = fixture.get("shape", "box")
+        if shape == "box":
+            size = {"size": np.array(fixture["size"], dtype=float) / 1000.0}
+        elif shape == "mesh":
+            size = {"triangles": read_stl(fixture["mesh"], fixture["mesh_scale"]).triangles}
+        else:
+            size = {k: fixture[k] / 1000.0 for k in ("radius", "length") if k in fixture}
+        obstacles.append(_body(fixture["name"], fixture["frame"], local, shape, size))
+    floor_z = float(table["floor_z_mm"]) / 1000.0 if "floor_z_mm" in table else None
+    if not robot or not (obstacles or floor_z is not None):
         return None
+    carriers = {b.carrier if b.carrier != "flange" else cell.flange for b in robot}
+    pairs, floor_bodies = _pairs(cell, robot, obstacles, carriers, table)
     clearance = float(table.get("clearance_mm", DEFAULT_CLEARANCE_MM)) / 1000.0
-    return Scene(cell, tuple(robot), tuple(obstacles), clearance)
+    return Scene(cell, tuple(robot), tuple(obstacles), clearance, pairs, _motion_radius(cell, robot, obstacles),
+                 floor_z, floor_bodies)
 
 
+def _pairs(cell: Cell, robot: list[Body], obstacles: list[Body], carriers: set[str],
+           table: dict) -> tuple[np.ndarray, np.ndarray]:
+    """The body pairs checked (indices into robot + obstacles) and the robot bodies checked against the floor."""
+    names = [b.name for b in robot + obstacles] + (["floor"] if "floor_z_mm" in table else [])
+    allowed = {frozenset(p) for p in table.get("allowed", [])}
+    if any(b.name == "roller" for b in robot) and any(b.name == "part" for b in obstacles):
+        allowed.add(frozenset(("roller", "part")))          # the compaction roller presses on the part
+    for pair in sorted(allowed, key=sorted):
+        for name in pair:
+            if name not in names:
+                raise CellError(f"{cell.path}: [collision] allowed: no body named {name!r} (bodies: "
+                                f"{', '.join(names)})")
+    group, adjacent = _link_groups(cell, carriers)
+    link = [group.get(b.carrier if b.carrier != "flange" else cell.flange, b.carrier) for b in robot]
+    pairs = []
+    n_robot = len(robot)
+    for a in range(n_robot):
+        for b in range(n_robot, n_robot + len(obstacles)):
+            if frozenset((names[a], names[b])) not in allowed:
+                pairs.append((a, b))
+    if table.get("self_collision", True):
+        for a in range(n_robot):
+            for b in range(a + 1, n_robot):
+                if (link[a] == link[b] or frozenset((link[a], link[b])) in adjacent
+                        or frozenset((names[a], names[b])) in allowed):
+                    continue
+                pairs.append((a, b))
+    floor = [a for a in range(n_robot) if frozenset((names[a], "floor")) not in allowed]
+    return np.array(pairs, dtype=np.int64).reshape(-1, 2), np.array(floor, dtype=np.int64)

@@ -78,7 +78,7 @@ def test_bundled_cell_is_found_by_name_from_any_folder(tmp_path):
 def test_singularity_margin_zero_keeps_exactly_the_in_limit_nodes(kr210, helix, tmp_path):
     out = tmp_path / "o"
     run = fiberpost("plan", "kr210-mandrel", "-o", str(out), "--singularity-margin", "0", "--step", "5",
-                    "--no-smooth")
+                    "--no-smooth", "--no-collision")
     assert run.returncode == 0, run.stderr
     report = json.loads((out / "report.json").read_text())
     # Independent count: every IK branch and turn value inside the limits is a node.

@@ -20,7 +20,8 @@ SNAPSHOTS = Path(__file__).parent / "snapshots"
 def test_scene_of_the_reference_cell(kr210):
     scene = scene_for(kr210)
     assert [b.name for b in scene.robot] == ["link_1", "link_2", "link_3", "link_5", "head"]
-    assert [b.name for b in scene.obstacles] == ["part", "floor"] and scene.clearance == pytest.approx(0.01)
+    assert [b.name for b in scene.obstacles] == ["part"] and scene.floor_z == 0.0
+    assert scene.clearance == pytest.approx(0.01)
 
 
 def test_distances_are_those_of_the_geometry(kr210):
@@ -88,7 +89,8 @@ def test_plan_goes_around_a_fixture_in_the_way(tmp_path, cell_copy, kr210):
     assert run.returncode == 0, run.stderr
     report = json.loads((tmp_path / "out" / "report.json").read_text())
     free_report = json.loads((tmp_path / "free" / "report.json").read_text())
-    assert report["nodes_removed"]["collision"] > 0 == free_report["nodes_removed"]["collision"]
+    # (the free cell drops a few nodes too: the head would hit the forearm at large A5)
+    assert report["nodes_removed"]["collision"] > free_report["nodes_removed"]["collision"]
     assert report["dp"]["time_s"] >= free_report["dp"]["time_s"] - 1e-9
     assert report["trajectory"]["clearance_min_mm"] >= 10.0
     check = fiberpost("check", str(tmp_path / "out" / "trajectory.csv"), "--cell", str(cell))
@@ -135,11 +137,12 @@ def test_lazy_collision_search_finds_the_optimum_of_the_eager_filter(cell_copy, 
 
 
 def test_clearance_option_overrides_the_cell(tmp_path):
-    # The snapshot trajectory's closest pair is link_1 / floor at 75 mm: clear at 70 mm, not at 80 mm.
+    # The snapshot trajectory's closest pair is link_3 / head (self-collision) at 67.4 mm: clear at 60 mm,
+    # not at 70 mm.
     snapshot = str(SNAPSHOTS / "kr210-mandrel-trajectory.csv")
-    assert fiberpost("check", snapshot, "--cell", "kr210-mandrel", "--clearance", "70").returncode == 0
-    tight = fiberpost("check", snapshot, "--cell", "kr210-mandrel", "--clearance", "80")
-    assert tight.returncode == 1 and "link_1 / floor 75.0 mm apart" in tight.stderr and "below 80 mm" in tight.stderr
+    assert fiberpost("check", snapshot, "--cell", "kr210-mandrel", "--clearance", "60").returncode == 0
+    tight = fiberpost("check", snapshot, "--cell", "kr210-mandrel", "--clearance", "70")
+    assert tight.returncode == 1 and "link_3 / head 67.4 mm apart" in tight.stderr and "below 70 mm" in tight.stderr
     for bad in ("-1", "nan"):
         run = fiberpost("check", snapshot, "--cell", "kr210-mandrel", "--clearance", bad)
         assert run.returncode == 2 and "--clearance" in run.stderr and "non-negative" in run.stderr

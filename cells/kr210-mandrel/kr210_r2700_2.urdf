@@ -6,7 +6,9 @@
      A2 offset is the rotation of the a2 joint origin. Limits: KUKA data.
      Collision geometry: conservative cylinders and a sphere enclosing each link
      (no drawings at hand): turret r 320 mm, upper arm r 180 mm over its 1150 mm,
-     forearm r 140 mm over 1000 mm, wrist sphere r 130 mm at the wrist centre. -->
+     forearm r 140 mm over 900 mm from the elbow, ending 200 mm before the wrist centre, where the wrist
+     sphere r 130 mm at the wrist centre takes over (a forearm cylinder reaching the wrist would swallow the
+     A5 housing and forbid the placement head's legitimate A5 range). -->
 <robot name="kr210_r2700_2">
   <link name="base_link"/>
   <link name="link_1">
@@ -16,7 +18,7 @@
     <collision><origin xyz="0 0 0.575" rpy="0 0 0"/><geometry><cylinder radius="0.18" length="1.15"/></geometry></collision>
   </link>
   <link name="link_3">
-    <collision><origin xyz="-0.06 0 0.62" rpy="0 0 0"/><geometry><cylinder radius="0.14" length="1.0"/></geometry></collision>
+    <collision><origin xyz="-0.06 0 0.57" rpy="0 0 0"/><geometry><cylinder radius="0.14" length="0.9"/></geometry></collision>
   </link>
   <link name="link_4"/>
   <link name="link_5">

@@ -7,7 +7,9 @@
  * least s * e1_cost (the E1 term of eq. 12), so the scan stops as soon as
  *   min over |k' - k| >= s of (dmin[k'] + |k' - k| * e1_cost) >= best,
  * evaluated from prefix/suffix minima (left, right). Ties keep the first
- * predecessor found, so the result is deterministic.
+ * predecessor found, so the result is deterministic. Edges listed in
+ * (ban_from, ban_to) (nban pairs: node of layer i, node of layer i+1) are
+ * left out: the collision-aware search removes edges whose motion collides.
  *
  * Loaded with ctypes; the module init below only exists so that the file
  * builds as an ordinary extension module. */
@@ -45,6 +47,7 @@ FP_EXPORT void fp_relax_layer(int m, int nv, int dof,
                               const double *d_prev, const uint8_t *mask_next,
                               const double *inv_v, double e1_cost, double t_min,
                               const double *dmin, const double *left, const double *right,
+                              const int64_t *ban_from, const int64_t *ban_to, int nban,
                               double *d_next, int64_t *pred)
 {
     for (int k = 0; k < m; ++k) {
@@ -81,6 +84,10 @@ FP_EXPORT void fp_relax_layer(int m, int nv, int dof,
                         double w = edge(qn, q_prev + from * dof, inv_v, dof, base, best - dp);
                         double total = dp + w;
                         if (total < best) {
+                            int banned = 0;
+                            for (int b = 0; b < nban; ++b)
+                                if (ban_to[b] == node && ban_from[b] == from) banned = 1;
+                            if (banned) continue;
                             best = total;
                             arg = from;
                         }

@@ -76,7 +76,11 @@ def acceleration_ratio(q: np.ndarray, velocity: np.ndarray, acceleration: np.nda
 
 def search(graph: LayeredGraph) -> SearchResult:
     """Solve eq. (15) for every posture (kept along the whole course); the best posture wins."""
-    optima = tuple(solve_posture(graph, p) for p in range(graph.postures))
+    return best_of(tuple(solve_posture(graph, p) for p in range(graph.postures)))
+
+
+def best_of(optima: tuple[PostureOptimum, ...]) -> SearchResult:
+    """The search result of every posture's optimum: the fastest feasible one wins (ties: lower posture)."""
     feasible = [o for o in optima if o.time_s is not None]
     best = min(feasible, key=lambda o: (o.time_s, o.posture)) if feasible else None
     return SearchResult(best=best, postures=optima)
@@ -107,6 +111,10 @@ def solve_posture(graph: LayeredGraph, posture: int, segment_floor: np.ndarray |
     e1_cost = graph.step / graph.velocity[-1]
     floor = np.zeros(n - 1) if segment_floor is None else np.asarray(segment_floor, dtype=float)
     idx = np.arange(m)
+    bans: dict[int, list[tuple[int, int]]] = {}
+    for b_posture, b_layer, b_from, b_to in sorted(graph.banned):
+        if b_posture == posture:
+            bans.setdefault(b_layer, []).append((b_from, b_to))
 
     q_prev, ok = layer(0)
     d = np.ascontiguousarray(np.where(ok, 0.0, np.inf))
@@ -119,8 +127,10 @@ def solve_posture(graph: LayeredGraph, posture: int, segment_floor: np.ndarray |
         right = np.ascontiguousarray(np.minimum.accumulate((dmin + idx * e1_cost)[::-1])[::-1])
         left = np.minimum.accumulate(dmin - idx * e1_cost)
         d_next = np.empty((m, nv))
+        ban = np.array(bans.get(i, []), dtype=np.int64).reshape(-1, 2)
         _KERNEL(m, nv, q_next.shape[-1], q_prev, q_next, d, np.ascontiguousarray(ok, dtype=np.uint8), inv_v,
-                e1_cost, float(floor[i]), dmin, left, right, d_next, pred[i + 1])
+                e1_cost, float(floor[i]), dmin, left, right, np.ascontiguousarray(ban[:, 0]),
+                np.ascontiguousarray(ban[:, 1]), len(ban), d_next, pred[i + 1])
         d, q_prev = d_next, q_next
         if not np.isfinite(d).any():
             return PostureOptimum(posture, name, None)
@@ -138,5 +148,6 @@ def solve_posture(graph: LayeredGraph, posture: int, segment_floor: np.ndarray |
 
 _KERNEL = kernels.load("_dp", "fp_relax_layer", None, [
     ctypes.c_int, ctypes.c_int, ctypes.c_int, kernels.F64, kernels.F64, kernels.F64, kernels.U8, kernels.F64,
-    ctypes.c_double, ctypes.c_double, kernels.F64, kernels.F64, kernels.F64, kernels.F64, kernels.I64,
+    ctypes.c_double, ctypes.c_double, kernels.F64, kernels.F64, kernels.F64, kernels.I64, kernels.I64, ctypes.c_int,
+    kernels.F64, kernels.I64,
 ])

@@ -36,7 +36,9 @@ class LayeredGraph:
     (radians, ascending, NaN padded; C_j > 1 for axes that can turn more than
     once). A node is (i, k, posture, variant) with the variant choosing one
     value per axis; it is admissible when ``cause[i, k, posture] == 0`` and
-    every chosen value exists.
+    every chosen value exists. ``banned`` lists edges left out of the search
+    as (posture, i, node of layer i, node of layer i + 1), nodes numbered
+    k * variants + variant: motions between two clear nodes that collide.
     """
 
     q_p: np.ndarray
@@ -49,6 +51,7 @@ class LayeredGraph:
     velocity: np.ndarray
     acceleration: np.ndarray
     axes: tuple[str, ...]
+    banned: frozenset[tuple[int, int, int, int]] = frozenset()
 
     @property
     def frames(self) -> int:

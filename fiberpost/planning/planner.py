@@ -9,13 +9,13 @@ import numpy as np
 
 from ..cell import Cell
 from ..check import CheckResult, check_trajectory
-from ..collision import scene_for
+from ..collision import Scene, scene_for
 from ..errors import PlanningError
 from ..parallel import Beside
 from ..task import Task
 from ..trajectory import Trajectory
 from . import baselines
-from .dp import PostureOptimum, SearchResult, acceleration_ratio, edge_time, search, solve_posture
+from .dp import PostureOptimum, SearchResult, acceleration_ratio, best_of, edge_time, search, solve_posture
 from .graph import (ADMISSIBLE, CAUSE_NAMES, COLLISION, JOINT_LIMIT, SINGULAR, LayeredGraph, NodeFilter,
                     build_graph, singularity_kinds)
 from .refine import refine_profile, spline_profile
@@ -68,54 +68,81 @@ def plan_dp(cell: Cell, task: Task, options: PlanOptions = PlanOptions(),
     )
 
 
-_LAZY_ROUNDS = 25
+_LAZY_ROUNDS = 60
 
 
 def _search_clear(cell: Cell, graph: LayeredGraph, collision: bool) -> tuple[SearchResult, LayeredGraph]:
-    """Eq. (15) over the nodes that also keep the collision clearance (eq. 9), checked lazily.
+    """Eq. (15) over the nodes and edges that keep the collision clearance (eq. 9), checked lazily.
 
     Checking every node with python-fcl would cost more than the whole plan
-    (~75 us per node), so only the optimal path is checked: where one of its
+    (~60 us per node), so only the optimal path is checked: where one of its
     nodes is closer than the clearance, every node of that frame and posture
-    is checked, the colliding ones are dropped (cause "collision") and the
-    search is repeated, until the optimum is clear. Nodes never checked are
-    only assumed clear, so each search's optimum is a lower bound and the
-    first clear one is the exact optimum over the collision-free nodes. The
-    motion between nodes is checked on the timed trajectory (:func:`plan`).
+    is checked and the colliding ones are dropped (cause "collision"); where
+    its nodes are clear but the motion between two of them is not (sampled by
+    :meth:`~fiberpost.collision.Scene.edge_samples`), that edge is removed.
+    The posture is then solved again, until the optimum is clear. Nodes and
+    edges never checked are only assumed clear, so each search's optimum is
+    a lower bound and the first clear one is the exact optimum over the
+    collision-free nodes and edges.
     """
     result = search(graph)
     scene = scene_for(cell) if collision else None
     if scene is None:
         return result, graph
+    optima = list(result.postures)
     checked = np.zeros(graph.cause.shape[::2], dtype=bool)   # (frame, posture) whose every node was checked
     for _ in range(_LAZY_ROUNDS):
         best = result.best
         if best is None:
             return result, graph
-        distance, _ = scene.distances(best.q)
+        distance, _ = scene.distances(best.q, cutoff=scene.clearance)
         hit = np.flatnonzero(distance < scene.clearance)
-        if hit.size == 0:
-            return result, graph
-        cause = graph.cause.copy()
-        for i in hit:
-            if checked[i, best.posture]:
-                cause[i, best.k[i], best.posture] = COLLISION
-                continue
-            checked[i, best.posture] = True
-            ks = np.flatnonzero(cause[i, :, best.posture] == ADMISSIBLE)
-            # Geometry does not change with whole turns of an axis: variant 0's values stand for all (an
-            # admissible node has them, as for build_graph's node_filter).
-            q = np.stack([values[i, ks, best.posture, 0] for values in graph.axis_values] + [graph.q_p[ks]],
-                         axis=-1)
-            d, _ = scene.distances(q)
-            cause[i, ks[d < scene.clearance], best.posture] = COLLISION
-            if not np.any(cause[i, :, best.posture] == ADMISSIBLE):
-                break                                            # the posture cannot pass frame i
-        graph = replace(graph, cause=cause)
-        result = search(graph)
+        if hit.size:
+            graph = _drop_colliding_nodes(scene, graph, best, hit, checked)
+        else:
+            banned = _colliding_edges(scene, graph, best)
+            if not banned:
+                return result, graph
+            graph = replace(graph, banned=graph.banned | banned)
+        optima[best.posture] = solve_posture(graph, best.posture)
+        result = best_of(tuple(optima))
     raise PlanningError(f"the collision-free search (eq. 9) gave up after {_LAZY_ROUNDS} rounds; the cell's "
                         "fixtures leave too few clear nodes: run fiberpost diagnose, or plan with --no-collision "
                         "to see the unconstrained path")
+
+
+def _drop_colliding_nodes(scene: Scene, graph: LayeredGraph, best: PostureOptimum, hit: np.ndarray,
+                          checked: np.ndarray) -> LayeredGraph:
+    """The graph with the colliding nodes of the frames ``hit`` (of the path ``best``) dropped: on a frame's
+    first hit all its nodes of the posture are checked, afterwards only the hit node."""
+    cause = graph.cause.copy()
+    for i in hit:
+        if checked[i, best.posture]:
+            cause[i, best.k[i], best.posture] = COLLISION
+            continue
+        checked[i, best.posture] = True
+        ks = np.flatnonzero(cause[i, :, best.posture] == ADMISSIBLE)
+        # Geometry does not change with whole turns of an axis: variant 0's values stand for all (an
+        # admissible node has them, as for build_graph's node_filter).
+        q = np.stack([values[i, ks, best.posture, 0] for values in graph.axis_values] + [graph.q_p[ks]], axis=-1)
+        d, _ = scene.distances(q, cutoff=scene.clearance)
+        cause[i, ks[d < scene.clearance], best.posture] = COLLISION
+        if not np.any(cause[i, :, best.posture] == ADMISSIBLE):
+            break                                            # the posture cannot pass frame i
+    return replace(graph, cause=cause)
+
+
+def _colliding_edges(scene: Scene, graph: LayeredGraph, best: PostureOptimum) -> frozenset:
+    """The edges of the path ``best`` whose motion comes closer than the clearance, as LayeredGraph.banned
+    entries."""
+    samples = [scene.edge_samples(best.q[i], best.q[i + 1]) for i in range(len(best.q) - 1)]
+    counts = np.array([len(s) for s in samples])
+    if counts.sum() == 0:
+        return frozenset()
+    distance, _ = scene.distances(np.concatenate(samples), cutoff=scene.clearance)
+    edge = np.repeat(np.arange(len(samples)), counts)[distance < scene.clearance]
+    node = best.k * graph.variants + best.variant
+    return frozenset((best.posture, int(i), int(node[i]), int(node[i + 1])) for i in np.unique(edge))
 
 
 @dataclass(frozen=True, eq=False)
