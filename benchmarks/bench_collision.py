@@ -6,14 +6,18 @@ Plans the bundled kr210-mandrel course with and without the collision
 constraint, on the cell as bundled and with a 200 mm clamp where the free
 plan's wrist passes halfway along the course (the case of
 tests/test_collision.py), and reports the wall time of `plan()` (the API;
-the CLI adds imports and writing), the time spent in python-fcl distance
-queries and its share. Median of 3 runs each.
+the CLI adds imports and writing), the time spent in collision distance
+queries (FK, bounding spheres and python-fcl) and its share, and the edges
+removed. Then the whole-process wall time of `fiberpost plan` and
+`fiberpost diagnose` on the bundled cell. Median of 3 runs each.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import statistics
+import subprocess
+import tempfile
 import time
 
 import numpy as np
@@ -41,10 +45,10 @@ def _timed_distances():
     spent = {"s": 0.0, "configurations": 0}
     original = collision.Scene.distances
 
-    def distances(self, q):
+    def distances(self, q, cutoff=float("inf")):
         t0 = time.perf_counter()
         try:
-            return original(self, q)
+            return original(self, q, cutoff)
         finally:
             spent["s"] += time.perf_counter() - t0
             spent["configurations"] += len(q)
@@ -60,7 +64,7 @@ def main() -> None:
     cases = {"kr210-mandrel": cell, "kr210-mandrel + clamp": _with_clamp(cell, free.trajectory)}
     spent = _timed_distances()
     print(f"{'case':<24} {'collision':>9} {'plan s':>8} {'fcl s':>7} {'share':>6} {'configs':>8} "
-          f"{'dropped':>8} {'course s':>9}")
+          f"{'dropped':>8} {'edges':>6} {'course s':>9}")
     for name, the_cell in cases.items():
         for on in (False, True):
             walls, fcl, configs = [], [], 0
@@ -74,7 +78,18 @@ def main() -> None:
             wall, fcl_s = statistics.median(walls), statistics.median(fcl)
             dropped = int(np.sum(result.dp.graph.cause == 4))
             print(f"{name:<24} {'on' if on else 'off':>9} {wall:8.2f} {fcl_s:7.2f} {fcl_s / wall:6.0%} "
-                  f"{configs:8d} {dropped:8d} {result.trajectory.duration:9.3f}")
+                  f"{configs:8d} {dropped:8d} {len(result.dp.graph.banned):6d} {result.trajectory.duration:9.3f}")
+    with tempfile.TemporaryDirectory() as tmp:
+        for command in (["plan", "cells/kr210-mandrel.toml"], ["plan", "cells/kr210-mandrel.toml", "--no-collision"],
+                        ["diagnose", "cells/kr210-mandrel.toml"]):
+            walls = []
+            for n in range(RUNS):
+                t0 = time.perf_counter()
+                subprocess.run(["fiberpost", *command, "-o", f"{tmp}/{n}"], check=True, capture_output=True,
+                               cwd=cells_dir().parent)
+                walls.append(time.perf_counter() - t0)
+            print(f"fiberpost {' '.join(command)}: median {statistics.median(walls):.2f} s "
+                  f"(min {min(walls):.2f}, max {max(walls):.2f}), whole process")
 
 
 if __name__ == "__main__":

@@ -421,7 +421,10 @@ def can_check(file: Path, cell_spec: str, traj_path: Path | None, node_id: int |
 @click.option("--step", type=float, default=None, metavar="DEG", help="q_p sampling step; default the cell's.")
 @click.option("--singularity-margin", type=float, default=None, metavar="DEG",
               help="Singularity margin; 0 switches every singularity filter off.")
-def diagnose(cell: str, task: str | None, out: Path, step: float | None, singularity_margin: float | None) -> None:
+@click.option("--no-collision", is_flag=True, help="Skip the collision check (eq. 9) of the nodes.")
+@_clearance()
+def diagnose(cell: str, task: str | None, out: Path, step: float | None, singularity_margin: float | None,
+             no_collision: bool, clearance: float | None) -> None:
     """Why task frames are (nearly) unreachable: per frame, admissible nodes by posture and the causes of the rest.
 
     Prints a table (FAIL marks frames without any admissible node) and writes
@@ -435,8 +438,10 @@ def diagnose(cell: str, task: str | None, out: Path, step: float | None, singula
     if step is not None and not (math.isfinite(step) and step > 0):
         raise click.BadParameter(f"must be a positive number of degrees, got {step}", param_hint="--step")
     the_cell, the_task = _load(cell, task)
+    the_cell = _with_clearance(the_cell, clearance)
     result = run_diagnosis(the_cell, the_task, None if step is None else math.radians(step),
-                           None if singularity_margin is None else math.radians(singularity_margin))
+                           None if singularity_margin is None else math.radians(singularity_margin),
+                           collision=not no_collision)
     click.echo(table(result), nl=False)
     written = write_files(out, {"diagnose.json": json.dumps({"summary": result.summary, "frames": result.frames},
                                                             indent=2) + "\n",

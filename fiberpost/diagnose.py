@@ -11,8 +11,8 @@ import numpy as np
 
 from .cell import Cell
 from .kinematics import flange_targets, reach_excess
-from .planning.graph import (ADMISSIBLE, CAUSE_NAMES, JOINT_LIMIT, OUT_OF_REACH, SINGULAR, LayeredGraph,
-                             build_graph, singularity_kinds)
+from .planning.graph import (ADMISSIBLE, CAUSE_NAMES, COLLISION, JOINT_LIMIT, OUT_OF_REACH, SINGULAR,
+                             LayeredGraph, build_graph, singularity_kinds)
 from .task import Task
 
 
@@ -24,9 +24,16 @@ class Diagnosis:
     summary: dict[str, Any]
 
 
-def diagnose(cell: Cell, task: Task, step: float | None = None, singularity_margin: float | None = None) -> Diagnosis:
-    """What the planner sees at every task frame, and the DP path when there is one."""
+def diagnose(cell: Cell, task: Task, step: float | None = None, singularity_margin: float | None = None,
+             collision: bool = True) -> Diagnosis:
+    """What the planner sees at every task frame, and the DP path when there is one.
+
+    With ``collision`` every node that survives the other filters is checked
+    against the cell's collision scene (eq. 9), and the closest pair of each
+    colliding node is counted per frame.
+    """
     graph = build_graph(cell, task, step, singularity_margin)
+    graph, pairs = _collisions(cell, graph) if collision else (graph, {})
     excess = np.stack([reach_excess(cell, flange_targets(cell, task.frames[i:i + 1], graph.q_p))[0]
                        for i in range(len(task))])                          # (n, m) m
     kinds = singularity_kinds(cell)
@@ -46,8 +53,11 @@ def diagnose(cell: Cell, task: Task, step: float | None = None, singularity_marg
                 "out_of_reach": int(np.sum(cause == OUT_OF_REACH)),
                 "joint_limit": {k: v for k, v in limit.items() if v},
                 "singularity_margin": {k: v for k, v in singular.items() if v},
-                "collision": int(np.sum(cause == 4)),
+                "collision": int(np.sum(cause == COLLISION)),
             },
+            "collision_pairs": pairs.get(i, {}),
+            "collision_q_p_deg": None if not np.any(cause == COLLISION) else
+            [round(math.degrees(graph.q_p[k]), 6) for k in np.flatnonzero(np.any(cause == COLLISION, axis=1))[[0, -1]]],
             "q_p_admissible_deg": None if samples.size == 0 else
             [round(math.degrees(graph.q_p[samples[0]]), 6), round(math.degrees(graph.q_p[samples[-1]]), 6)],
             "out_of_reach_by_mm_min": None if not unreachable.any() else
@@ -56,9 +66,9 @@ def diagnose(cell: Cell, task: Task, step: float | None = None, singularity_marg
     failing = [f["index"] for f in frames if f["q_p_admissible_deg"] is None]
     path_k = None
     if not failing:
-        from .planning.dp import search
+        from .planning.planner import _search_clear
 
-        best = search(graph).best
+        best = _search_clear(cell, graph, collision)[0].best
         path_k = None if best is None else best.k
     summary = {"cell": cell.name, "task": task.name, "frames": len(task), "q_p_samples": len(graph.q_p),
                "frames_without_admissible_node": failing,
@@ -66,6 +76,29 @@ def diagnose(cell: Cell, task: Task, step: float | None = None, singularity_marg
                                      if np.all(np.any(graph.cause[:, :, p] == ADMISSIBLE, axis=1))],
                "plannable": bool(path_k is not None)}
     return Diagnosis(graph, frames, path_k, summary)
+
+
+def _collisions(cell: Cell, graph: LayeredGraph) -> tuple[LayeredGraph, dict[int, dict[str, int]]]:
+    """The graph with every colliding node dropped (eq. 9), and per frame the count of colliding nodes by their
+    closest pair. Whole turns of an axis do not change the geometry: variant 0 stands for all."""
+    from dataclasses import replace
+
+    from .collision import scene_for
+
+    scene = scene_for(cell)
+    if scene is None:
+        return graph, {}
+    i, k, p = np.nonzero(graph.cause == ADMISSIBLE)
+    q = np.stack([values[i, k, p, 0] for values in graph.axis_values] + [graph.q_p[k]], axis=-1)
+    distance, pair = scene.distances(q, cutoff=scene.clearance)
+    hit = np.flatnonzero(distance < scene.clearance)
+    cause = graph.cause.copy()
+    cause[i[hit], k[hit], p[hit]] = COLLISION
+    counts: dict[int, dict[str, int]] = {}
+    for n in hit:
+        frame = counts.setdefault(int(i[n]), {})
+        frame[pair[n]] = frame.get(pair[n], 0) + 1
+    return replace(graph, cause=cause), {f: dict(sorted(c.items())) for f, c in counts.items()}
 
 
 def table(d: Diagnosis) -> str:
@@ -85,6 +118,10 @@ def table(d: Diagnosis) -> str:
             why[-1] += f" (out of reach by >= {f['out_of_reach_by_mm_min']:.1f} mm)"
         why += [f"{axis} limit {n}" for axis, n in removed["joint_limit"].items()]
         why += [f"{kind} {n}" for kind, n in removed["singularity_margin"].items()]
+        if removed["collision"]:
+            worst = max(f["collision_pairs"].items(), key=lambda item: (item[1], item[0]))[0]
+            q_lo, q_hi = f["collision_q_p_deg"]
+            why.append(f"collision {removed['collision']} ({worst} most, q_p {q_lo:.1f}..{q_hi:.1f})")
         lines.append(f"{f['index']:>5}  {mark:4}  {counts}  {q_range:>15}  {', '.join(why)}")
     s = d.summary
     lines.append(f"{len(s['frames_without_admissible_node'])} frame(s) without an admissible node; feasible "

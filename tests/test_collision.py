@@ -15,11 +15,13 @@ from fiberpost.kinematics import forward
 from fiberpost.trajectory import read_trajectory_csv
 
 SNAPSHOTS = Path(__file__).parent / "snapshots"
+LAST_COLLISION_LINE = "roller = { radius = 40.0, width = 90.0 }   # the compaction roller; its contact with the part is allowed\n"
+"""The last line of kr210-mandrel.toml's [collision] table: fixtures and keys are added after it."""
 
 
 def test_scene_of_the_reference_cell(kr210):
     scene = scene_for(kr210)
-    assert [b.name for b in scene.robot] == ["link_1", "link_2", "link_3", "link_5", "head"]
+    assert [b.name for b in scene.robot] == ["link_1", "link_2", "link_3", "link_5", "head", "roller"]
     assert [b.name for b in scene.obstacles] == ["part"] and scene.floor_z == 0.0
     assert scene.clearance == pytest.approx(0.01)
 
@@ -49,8 +51,8 @@ def _fixture_in_the_way(cell_copy, kr210):
     wrist = (kr210.robot_base @ forward(kr210, q[None, :-1]))[0, :3, 3] * 1000
     fixture = (f"\n[[collision.fixtures]]\nname = \"clamp\"\nframe = \"world\"\n"
                f"xyz = [{wrist[0]:.1f}, {wrist[1]:.1f}, {wrist[2]:.1f}]\nsize = [200, 200, 200]\n")
-    return cell_copy("kr210-mandrel", {'head = { radius = 80.0, length = 350.0 }\n':
-                                       'head = { radius = 80.0, length = 350.0 }\n' + fixture})
+    return cell_copy("kr210-mandrel", {LAST_COLLISION_LINE:
+                                       LAST_COLLISION_LINE + fixture})
 
 
 def test_check_catches_a_fixture_in_the_way(tmp_path, cell_copy, kr210):
@@ -72,8 +74,8 @@ def test_post_refuses_a_colliding_trajectory(tmp_path, cell_copy, kr210):
 
 def test_fixture_keys_are_checked(cell_copy):
     from fiberpost.errors import CellError
-    bad = cell_copy("kr210-mandrel", {'head = { radius = 80.0, length = 350.0 }\n':
-                                      'head = { radius = 80.0, length = 350.0 }\n[[collision.fixtures]]\n'
+    bad = cell_copy("kr210-mandrel", {LAST_COLLISION_LINE:
+                                      LAST_COLLISION_LINE + '[[collision.fixtures]]\n'
                                       'frame = "moon"\nsize = [1, 1, 1]\n'})
     with pytest.raises(CellError, match=r"\[collision.fixtures\[0\]\] frame: must be \"world\" or \"workpiece\""):
         load_cell(bad)
@@ -101,8 +103,8 @@ def test_plan_refuses_an_unavoidable_collision_and_writes_nothing(tmp_path, cell
     # A sleeve around the whole part, turning with it: the head can reach no task frame.
     sleeve = ('\n[[collision.fixtures]]\nname = "sleeve"\nframe = "workpiece"\nxyz = [750, 0, 0]\n'
               'size = [1600, 700, 700]\n')
-    cell = cell_copy("kr210-mandrel", {'head = { radius = 80.0, length = 350.0 }\n':
-                                       'head = { radius = 80.0, length = 350.0 }\n' + sleeve})
+    cell = cell_copy("kr210-mandrel", {LAST_COLLISION_LINE:
+                                       LAST_COLLISION_LINE + sleeve})
     run = fiberpost("plan", str(cell), "-o", str(tmp_path / "out"))
     assert run.returncode == 1 and "collision" in run.stderr and "Traceback" not in run.stderr, run.stderr
     assert not (tmp_path / "out").exists()
@@ -124,8 +126,8 @@ def test_lazy_collision_search_finds_the_optimum_of_the_eager_filter(cell_copy, 
     wrist = (kr210.robot_base @ forward(kr210, q[None, :-1]))[0, :3, 3] * 1000
     fixture = (f"\n[[collision.fixtures]]\nname = \"clamp\"\nframe = \"world\"\n"
                f"xyz = [{wrist[0]:.1f}, {wrist[1]:.1f}, {wrist[2]:.1f}]\nsize = [200, 200, 200]\n")
-    cell = load_cell(cell_copy("kr210-mandrel", {'head = { radius = 80.0, length = 350.0 }\n':
-                                                 'head = { radius = 80.0, length = 350.0 }\n' + fixture}))
+    cell = load_cell(cell_copy("kr210-mandrel", {LAST_COLLISION_LINE:
+                                                 LAST_COLLISION_LINE + fixture}))
     scene = scene_for(cell)
     lazy = plan_dp(cell, task, PlanOptions(step=coarse.step))
     eager = plan_dp(cell, task, coarse,
@@ -199,8 +201,8 @@ def _scene_with_every_shape(tmp_path, cell_copy):
                 '\n[[collision.fixtures]]\nname = "ball"\nshape = "sphere"\nxyz = [1600, -200, 1800]\nradius = 90\n'
                 f'\n[[collision.fixtures]]\nname = "bar"\nshape = "mesh"\nmesh = "{mesh.as_posix()}"\n'
                 'frame = "workpiece"\nxyz = [200, 0, 300]\n')
-    cell = load_cell(cell_copy("kr210-mandrel", {'head = { radius = 80.0, length = 350.0 }\n':
-                                                 'head = { radius = 80.0, length = 350.0 }\n' + fixtures}))
+    cell = load_cell(cell_copy("kr210-mandrel", {LAST_COLLISION_LINE:
+                                                 LAST_COLLISION_LINE + fixtures}))
     return cell, scene_for(cell)
 
 
@@ -299,7 +301,7 @@ def test_search_removes_colliding_edges_and_finds_the_brute_force_optimum(kr210)
 
 def test_allowed_pairs_self_collision_switch_and_names(tmp_path, cell_copy, kr210):
     snapshot = str(SNAPSHOTS / "kr210-mandrel-trajectory.csv")
-    head = 'head = { radius = 80.0, length = 350.0 }\n'
+    head = LAST_COLLISION_LINE
     allowed = cell_copy("kr210-mandrel", {head: head + 'allowed = [["link_3", "head"]]\n'})
     # link_3 / head (67.4 mm) no longer counts: the next pair is link_1 / floor at 75 mm.
     assert fiberpost("check", snapshot, "--cell", str(allowed), "--clearance", "70").returncode == 0

@@ -19,8 +19,12 @@ def test_diagnose_reference_cell(tmp_path, kr210, helix):
     frame = report["frames"][0]
     assert frame["admissible_by_posture"]["front-down-noflip"] == 0 and frame["admissible_by_posture"]["front-up-noflip"] > 0
     total = sum(frame["admissible_by_posture"].values()) + frame["removed"]["out_of_reach"] + sum(
-        frame["removed"]["joint_limit"].values()) + sum(frame["removed"]["singularity_margin"].values())
+        frame["removed"]["joint_limit"].values()) + sum(frame["removed"]["singularity_margin"].values()) + frame[
+        "removed"]["collision"]
     assert total == 541 * 8                                   # every location cell accounted for
+    # The head would hit the forearm at large A5 on some nodes (self-collision), counted by pair.
+    assert sum(frame["collision_pairs"].values()) == frame["removed"]["collision"] > 0
+    assert "link_3 / head" in frame["collision_pairs"]
     assert "FAIL" not in run.stdout and (tmp_path / "reachability.png").stat().st_size > 1000
 
 
@@ -56,3 +60,23 @@ def test_plan_report_counts_removed_nodes_per_frame(tmp_path):
     assert all(len(v) == 100 for v in per_frame.values())
     for key, total in report["nodes_removed"].items():
         assert sum(per_frame[key]) == total
+
+
+def test_diagnose_names_the_colliding_pair(tmp_path, cell_copy):
+    # A sleeve around the part, turning with it: every node that reaches the course collides, head and roller
+    # inside the sleeve; the frames fail, the pair and the q_p range are named.
+    sleeve = ('[[collision.fixtures]]\nname = "sleeve"\nframe = "workpiece"\nxyz = [750, 0, 0]\n'
+              'size = [1600, 700, 700]\n')
+    roller = "roller = { radius = 40.0, width = 90.0 }   # the compaction roller; its contact with the part is allowed\n"
+    cell = cell_copy("kr210-mandrel", {roller: roller + sleeve})
+    run = fiberpost("diagnose", str(cell), "-o", str(tmp_path), "--step", "5")
+    assert run.returncode == 0, run.stderr
+    report = json.loads((tmp_path / "diagnose.json").read_text())
+    assert report["summary"]["frames_without_admissible_node"] == list(range(100))
+    frame = report["frames"][50]
+    assert frame["removed"]["collision"] > 0 and all(name.endswith("/ sleeve") for name in frame["collision_pairs"])
+    assert frame["collision_q_p_deg"][0] < frame["collision_q_p_deg"][1]
+    fail = [line for line in run.stdout.splitlines() if "FAIL" in line]
+    assert len(fail) == 100 and "/ sleeve most, q_p" in fail[50]
+    free = fiberpost("diagnose", str(cell), "-o", str(tmp_path / "free"), "--step", "5", "--no-collision")
+    assert free.returncode == 0 and "FAIL" not in free.stdout
