@@ -22,7 +22,7 @@ LAST_COLLISION_LINE = "roller = { radius = 40.0, width = 90.0 }   # the compacti
 def test_scene_of_the_reference_cell(kr210):
     scene = scene_for(kr210)
     assert [b.name for b in scene.robot] == ["link_1", "link_2", "link_3", "link_5", "head", "roller"]
-    assert [b.name for b in scene.obstacles] == ["part"] and scene.floor_z == 0.0
+    assert [b.name for b in scene.obstacles] == ["part", "headstock"] and scene.floor_z == 0.0
     assert scene.clearance == pytest.approx(0.01)
 
 
@@ -208,7 +208,7 @@ def _scene_with_every_shape(tmp_path, cell_copy):
 
 def test_pruned_distances_equal_every_pair_by_brute_force(tmp_path, cell_copy):
     cell, scene = _scene_with_every_shape(tmp_path, cell_copy)
-    assert [b.name for b in scene.obstacles] == ["part", "block", "post", "ball", "bar"]
+    assert [b.name for b in scene.obstacles] == ["part", "block", "post", "ball", "bar", "headstock"]
     lim = cell.limit_arrays()
     rng = np.random.default_rng(7)
     q = lim["min"] + (lim["max"] - lim["min"]) * rng.random((300, 7))
@@ -307,7 +307,7 @@ def test_allowed_pairs_self_collision_switch_and_names(tmp_path, cell_copy, kr21
     assert fiberpost("check", snapshot, "--cell", str(allowed), "--clearance", "70").returncode == 0
     assert "link_3 / head" not in scene_for(load_cell(allowed)).pair_names()
     off = load_cell(cell_copy("kr210-mandrel", {head: head + "self_collision = false\n"}))
-    assert all(name.endswith(" / part") for name in scene_for(off).pair_names())
+    assert all(name.endswith((" / part", " / headstock")) for name in scene_for(off).pair_names())
     on = scene_for(kr210).pair_names()
     assert "link_3 / head" in on and "link_5 / head" not in on and "link_2 / link_3" not in on   # adjacent
     assert "link_3 / link_5" not in on           # one joint apart once the bodiless link_4 is merged
