@@ -286,6 +286,67 @@ def run(cell: str, task: str | None, out: Path, target: str | None, name: str | 
 
 
 @main.command(cls=_Command)
+@click.argument("cell")
+@click.argument("ply_path", metavar="PLY")
+@click.option("-o", "--out", "out", required=True, type=click.Path(file_okay=False, path_type=Path),
+              help="Output folder (created if missing).")
+@click.option("--jobs", type=click.IntRange(min=1), default=None, metavar="N",
+              help="Courses planned at once on this machine; default: every core.")
+@click.option("--scheduler", default=None, metavar="ADDRESS",
+              help="Plan on the Dask cluster whose scheduler is at ADDRESS (tcp://host:8786) instead.")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+@click.option("--target", type=click.Choice(["krl", "rapid"]), default=None,
+              help="Program language; default: the cell's [controller] vendor.")
+@click.option("--name", default=None, help="Program name; default: the cell's [controller] program.")
+@click.option("--no-collision", is_flag=True, help="Plan and link without the collision constraint (eq. 9).")
+@_clearance()
+def ply(cell: str, ply_path: str, out: Path, jobs: int | None, scheduler: str | None, quiet: bool,
+        target: str | None, name: str | None, no_collision: bool, clearance: float | None) -> None:
+    """Plan every course of a PLY (a folder of course files, or a CSV with a course column) and link them.
+
+    Writes OUT/courses/ (each course's trajectory.csv), OUT/links/ (the linking
+    moves: retract, transfer, approach), OUT/krl/ or OUT/rapid/ (one program for
+    the ply: a main calling a part per course), OUT/can/ply.log (one CAN stream
+    for the ply, when the cell has a [drive]) and OUT/summary.json; all checked
+    before anything is written. The output is the same whatever --jobs or
+    --scheduler.
+    """
+    from .batch import ProgressBar
+    from .cell import load_cell
+    from .planning.planner import PlanOptions
+    from .ply import read_ply
+    from .plyjob import plan_ply, ply_files, ply_stream, write_ply
+    from .post import PostOptions, post_ply
+    from .resources import resolve_cell
+
+    the_cell = _with_clearance(load_cell(resolve_cell(cell)), clearance)
+    the_ply = read_ply(Path(ply_path))
+    progress = None if quiet else ProgressBar(f"planning {len(the_ply)} courses")
+    result = plan_ply(the_cell, the_ply, PlanOptions(collision=not no_collision), jobs, scheduler, progress)
+    files = ply_files(the_cell, result)
+    chosen = None
+    if target is not None or "vendor" in the_cell.controller:
+        chosen, programs = post_ply(the_cell, [c.trajectory for c in result.courses], list(result.links), target,
+                                    PostOptions(name))
+        files[chosen] = programs
+    stream = ply_stream(the_cell, result)
+    summary = dict(result.summary, program=None if chosen is None else {"target": chosen, "files": sorted(files[chosen])},
+                   can=None if stream is None else {"file": "can/ply.log", "frames": len(stream)})
+    written = write_ply(out, files, summary, stream)
+    s = summary
+    click.echo(f"{'course':>6}  {'name':<20} {'time s':>8} {'knots':>5}  {'link in s':>9}")
+    for row in s["per_course"]:
+        link = s["links"][row["index"] - 2]["time_s"] if row["index"] > 1 else None
+        click.echo(f"{row['index']:>6}  {row['name'][:20]:<20} {row['course_time_s']:8.3f} {row['knots']:>5}  "
+                   f"{'-' if link is None else f'{link:.3f}':>9}")
+    click.echo(f"ply {s['ply']}: {s['courses']} courses, {s['ply_time_s']:.3f} s ({s['lay_up_time_s']:.3f} s laying, "
+               f"{s['linking_time_s']:.3f} s linking)")
+    for line in s["warnings"]:
+        click.echo(f"warning: {line}", err=True)
+    click.echo(f"wrote {len(written)} files under {out}")
+
+
+@main.command(cls=_Command)
 @click.argument("trajectory", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--cell", "cell_spec", required=True, help="Cell file or bundled cell name.")
 @click.option("--fmu", "fmu_path", type=click.Path(dir_okay=False, path_type=Path), default=None,

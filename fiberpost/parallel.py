@@ -12,6 +12,18 @@ import os
 from typing import Callable, Generic, TypeVar
 
 T = TypeVar("T")
+_serial = False
+
+
+def set_serial(serial: bool) -> None:
+    """Run every Beside and Renderer here instead of in a child (set in batch workers, which are the
+    parallelism themselves and may not fork: pool workers are daemons)."""
+    global _serial
+    _serial = serial
+
+
+def _can_fork() -> bool:
+    return not _serial and (os.cpu_count() or 1) > 1 and "fork" in multiprocessing.get_all_start_methods()
 
 
 class Beside(Generic[T]):
@@ -22,7 +34,7 @@ class Beside(Generic[T]):
         self._timeout = timeout
         self._process = None
         self._reader = None
-        if (os.cpu_count() or 1) > 1 and "fork" in multiprocessing.get_all_start_methods():
+        if _can_fork():
             ctx = multiprocessing.get_context("fork")
             self._reader, writer = ctx.Pipe(duplex=False)
             self._process = ctx.Process(target=_child, args=(fn, writer), daemon=True)
@@ -69,7 +81,7 @@ class Renderer:
         self._render = render
         self._timeout = timeout
         self._process = self._conn = None
-        if (os.cpu_count() or 1) > 1 and "fork" in multiprocessing.get_all_start_methods():
+        if _can_fork():
             ctx = multiprocessing.get_context("fork")
             self._conn, child = ctx.Pipe()
             self._process = ctx.Process(target=_serve, args=(prepare, render, child), daemon=True)

@@ -46,12 +46,22 @@ def read_task_csv(path: str | Path) -> Task:
     are skipped.
     """
     path = Path(path)
+    return task_from_rows(path, csv_rows(path), path.stem)
+
+
+def csv_rows(path: Path) -> list[tuple[int, list[str]]]:
+    """The non-blank, non-comment lines of a CSV file as (line number, stripped fields)."""
     text = read_text(path, "task file", TaskError)
     rows: list[tuple[int, list[str]]] = []
     for lineno, line in enumerate(text.splitlines(), start=1):
         stripped = line.strip()
         if stripped and not stripped.startswith("#"):
             rows.append((lineno, [field.strip() for field in stripped.split(",")]))
+    return rows
+
+
+def task_from_rows(path: Path, rows: list[tuple[int, list[str]]], name: str) -> Task:
+    """A course from its header row and data rows (line numbers kept for the errors)."""
     if not rows:
         raise TaskError(f"{path}: empty task file (needs a header row and at least 2 frames)")
     header_line, header = rows[0]
@@ -95,7 +105,7 @@ def read_task_csv(path: str | Path) -> Task:
     if np.any(same):
         n = int(np.flatnonzero(same)[0])
         raise TaskError(f"{path}:{lines[n + 1]}: the same frame as line {lines[n]} (consecutive frames must differ)")
-    return Task(name=path.stem, path=path.resolve(), frames=frames, position_only=layout in ("position", "planar"))
+    return Task(name=name, path=path.resolve(), frames=frames, position_only=layout in ("position", "planar"))
 
 
 def frames_from_normals(path: Path, lines: list[int], xyz: np.ndarray, normal: np.ndarray,

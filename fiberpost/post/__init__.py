@@ -15,7 +15,7 @@ from .base import PostError, PostOptions
 TARGETS = {"krl": krl, "rapid": rapid}
 VENDOR_TARGETS = {"kuka": "krl", "abb": "rapid"}
 
-__all__ = ["PostError", "PostOptions", "TARGETS", "VENDOR_TARGETS", "krl", "post_program", "rapid",
+__all__ = ["PostError", "PostOptions", "TARGETS", "VENDOR_TARGETS", "krl", "post_ply", "post_program", "rapid",
            "target_for"]
 
 
@@ -38,3 +38,11 @@ def post_program(cell: Cell, traj: Trajectory, target: str | None = None,
     chosen = target_for(cell, target)
     return chosen, TARGETS[chosen].emit(cell, traj, options)
 
+
+
+def post_ply(cell: Cell, courses: list[Trajectory], links: list, target: str | None = None,
+             options: PostOptions = PostOptions()) -> tuple[str, dict[str, str]]:
+    """The target used and the ply's program files: a main calling one part per course, with the linking
+    moves (``links[k]``: from course k to k + 1) timed as planned."""
+    chosen = target_for(cell, target)
+    return chosen, TARGETS[chosen].emit_ply(cell, courses, links, options)

@@ -74,7 +74,7 @@ def posture_of(cell: Cell, q: np.ndarray) -> int:
 def program_points(cell: Cell, traj: Trajectory, prefix: str, approach_name: str, retract_name: str) -> ProgramPoints:
     """The approach point, the course knots and the retract point, rounded as they will be printed."""
     posture = posture_of(cell, traj.q[0])
-    lifted = [_lifted(cell, q, posture) for q in traj.q[[0, -1]]]
+    lifted = [lifted_point(cell, q, posture) for q in traj.q[[0, -1]]]
     h = np.round(np.diff(traj.t), TIME_DECIMALS)
 
     def point(name: str, q: np.ndarray, seconds: float) -> ProgramPoint:
@@ -87,7 +87,7 @@ def program_points(cell: Cell, traj: Trajectory, prefix: str, approach_name: str
 _Q_P_SEARCH = np.radians(np.concatenate([[0.0], np.repeat(np.arange(1, 31), 2) * np.tile([1, -1], 30)]))
 
 
-def _lifted(cell: Cell, q: np.ndarray, posture: int) -> np.ndarray:
+def lifted_point(cell: Cell, q: np.ndarray, posture: int) -> np.ndarray:
     """The point ``approach_mm`` along tool -Z from the course end q, same posture and turns.
 
     The positioner stays where it is when the lifted pose can be reached so;
@@ -230,3 +230,68 @@ def template_environment(target: str, user_dir: Path | None = None):
         folders.insert(0, str(user_dir))
     return jinja2.Environment(loader=jinja2.FileSystemLoader(folders), trim_blocks=True, lstrip_blocks=True,
                               keep_trailing_newline=True, undefined=jinja2.StrictUndefined, autoescape=False)
+
+
+@dataclass(frozen=True)
+class PlyPart:
+    """One course's part of a ply program: its units in order and the points they use.
+
+    Units: ``approach`` (first course only: a safe-speed move to the approach
+    point, down to the course start, feed on), ``course`` (a timed spline block;
+    ``label`` set for the linking moves from the previous course), ``lifted``
+    (after the retract move: cut off), ``feed`` (feed on), ``cut`` (at the
+    course end: cut, feed off) and ``retract`` (last course only: cut, the
+    safe-speed retract, cut off).
+    """
+
+    units: tuple[dict, ...]
+    approach: ProgramPoint | None
+    start: ProgramPoint
+    retract: ProgramPoint | None
+    knots: int
+    duration: float
+
+
+def ply_parts(cell: Cell, courses: list[Trajectory], links: list, prefix: str) -> list[PlyPart]:
+    """The parts of a ply program: course k's linking moves from course k - 1 (``links[k - 1].moves``, (name,
+    trajectory) pairs), its course and its end; points named ``{prefix}C{k}L{move}_{i}`` and
+    ``{prefix}C{k}P{i}``, unique across the program. Every point and segment is checked as for one course."""
+
+    def point(name: str, q: np.ndarray, seconds: float) -> ProgramPoint:
+        return ProgramPoint(name, tuple(round(float(v), AXIS_DECIMALS) + 0.0 for v in np.degrees(q)), seconds)
+
+    def timed(traj: Trajectory, stem: str) -> tuple[ProgramPoint, ...]:
+        h = np.round(np.diff(traj.t), TIME_DECIMALS)
+        return tuple(point(f"{stem}{i + 1}", q, 0.0 if i == 0 else float(h[i - 1])) for i, q in enumerate(traj.q))
+
+    parts = []
+    last = len(courses) - 1
+    for k, traj in enumerate(courses):
+        c = f"{prefix}C{k + 1}"
+        units: list[dict] = []
+        approach = retract = None
+        if k == 0:
+            lifted = lifted_point(cell, traj.q[0], posture_of(cell, traj.q[0]))
+            approach = point(f"{prefix}APPROACH", lifted, 0.0)
+            units.append({"kind": "approach"})
+        else:
+            for m, (name, move) in enumerate(links[k - 1].moves, start=1):
+                pts = timed(move, f"{c}L{m}_")
+                check_points(cell, ProgramPoints(pts[0], pts, pts[-1]), move)
+                units.append({"kind": "course", "points": list(pts), "first": 0, "last": len(pts) - 1,
+                              "label": f"Link from course {k} to course {k + 1}: {name}"})
+                if name == "retract":
+                    units.append({"kind": "lifted"})
+            units.append({"kind": "feed"})
+        course = timed(traj, f"{c}P")
+        if k == last:
+            lifted = lifted_point(cell, traj.q[-1], posture_of(cell, traj.q[-1]))
+            retract = point(f"{prefix}RETRACT", lifted, 0.0)
+        check_points(cell, ProgramPoints(approach or course[0], course, retract or course[-1]), traj)
+        pieces = [u for u in program_units(ProgramPoints(course[0], course, course[-1]), traj)
+                  if u["kind"] == "course"]
+        units += pieces
+        units.append({"kind": "retract"} if k == last else {"kind": "cut"})
+        parts.append(PlyPart(tuple(units), approach, course[0], retract, len(course),
+                             float(sum(p.seconds for p in course))))
+    return parts

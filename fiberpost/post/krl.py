@@ -19,7 +19,7 @@ from .. import __version__
 from ..cell import Cell
 from ..trajectory import Trajectory
 from .base import (PostError, PostOptions, ProgramPoint, check_files, check_points, pack_units, part_names,
-                   program_name, program_points, program_units, template_environment)
+                   ply_parts, program_name, program_points, program_units, template_environment)
 
 MAX_LINES = 1400           # per file (RoboDK's KRC4 post splits there)
 MAX_BYTES = 4_000_000      # per file: a KRC4 hit its program memory around 4 MB
@@ -39,11 +39,7 @@ def emit(cell: Cell, traj: Trajectory, options: PostOptions = PostOptions()) -> 
     max_lines = options.max_lines or MAX_LINES
     points = program_points(cell, traj, "XP", "XAPPROACH", "XRETRACT")
     check_points(cell, points, traj)
-    signals = dict(cell.controller.get("signals") or {})
-    for key, value in signals.items():
-        if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 4096:
-            raise PostError(f"[controller] signals {key} = {value!r}: a KRL output number (1..4096) is needed")
-    feed, cut, compaction = (signals.get(k) for k in ("feed", "cut", "compaction"))
+    outputs = _outputs(cell)
 
     def view(p: ProgramPoint) -> dict:
         literal = e6axis(p, cell.axes)
@@ -60,10 +56,7 @@ def emit(cell: Cell, traj: Trajectory, options: PostOptions = PostOptions()) -> 
     common = {
         "cell": cell.name, "generator": f"fiberpost {__version__}", "knots": len(points.course),
         "duration": float(sum(p.seconds for p in points.course)), "points_in_dat": not options.inline_points,
-        "approach": approach, "start": start, "retract": retract,
-        "at_start": [(o, "TRUE") for o in (compaction, feed) if o is not None],
-        "at_end": [(o, v) for o, v in ((cut, "TRUE"), (feed, "FALSE"), (compaction, "FALSE")) if o is not None],
-        "after_retract": [(cut, "FALSE")] if cut is not None else [],
+        "approach": approach, "start": start, "retract": retract, **outputs,
         "safe_percent": SAFE_PERCENT, "advance": ADVANCE,
     }
 
@@ -95,6 +88,66 @@ def emit(cell: Cell, traj: Trajectory, options: PostOptions = PostOptions()) -> 
              f"{name}.dat": env.get_template("program.dat.j2").render(dict(common, name=name, points=[]))}
     for k, (part_name, part) in enumerate(zip(names, parts), start=1):
         files.update(render(part_name, part, k, len(parts)))
+    check_files(files, max_lines, MAX_BYTES)
+    return files
+
+
+def _outputs(cell: Cell) -> dict[str, list]:
+    """The process outputs switched at the course's start, end and after the retract."""
+    signals = dict(cell.controller.get("signals") or {})
+    for key, value in signals.items():
+        if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 4096:
+            raise PostError(f"[controller] signals {key} = {value!r}: a KRL output number (1..4096) is needed")
+    feed, cut, compaction = (signals.get(k) for k in ("feed", "cut", "compaction"))
+    return {"at_start": [(o, "TRUE") for o in (compaction, feed) if o is not None],
+            "at_end": [(o, v) for o, v in ((cut, "TRUE"), (feed, "FALSE"), (compaction, "FALSE")) if o is not None],
+            "after_retract": [(cut, "FALSE")] if cut is not None else []}
+
+
+def emit_ply(cell: Cell, courses: list[Trajectory], links: list, options: PostOptions = PostOptions()
+             ) -> dict[str, str]:
+    """A ply's program, checked: a main ``NAME.src`` calling one part ``NAME_k`` per course in order (each a
+    .src and a .dat); part k moves from course k - 1's end to its start with the planned linking moves
+    (timed spline blocks like the course), lays the course and switches the outputs at its ends."""
+    name = program_name(cell, options, "krl")
+    max_lines = options.max_lines or MAX_LINES
+    outputs = _outputs(cell)
+
+    def view(p: ProgramPoint | None) -> dict | None:
+        if p is None:
+            return None
+        literal = e6axis(p, cell.axes)
+        return {"name": p.name, "e6axis": literal, "seconds": p.seconds,
+                "ref": literal if options.inline_points else p.name}
+
+    env = template_environment("krl", options.templates)
+    parts = ply_parts(cell, courses, links, "X")
+    names = part_names(name, len(parts), 24)
+    common = {"cell": cell.name, "generator": f"fiberpost {__version__}",
+              "points_in_dat": not options.inline_points, **outputs, "safe_percent": SAFE_PERCENT,
+              "advance": ADVANCE, "knots": sum(p.knots for p in parts),
+              "duration": float(sum(p.duration for p in parts))}
+    files = {f"{name}.src": env.get_template("main.src.j2").render(dict(common, name=name, part_names=names)),
+             f"{name}.dat": env.get_template("program.dat.j2").render(dict(common, name=name, points=[]))}
+    for k, (part_name, part) in enumerate(zip(names, parts), start=1):
+        units, used = [], []
+        for unit in part.units:
+            if unit["kind"] == "course":
+                views = [view(p) for p in unit["points"]]
+                units.append(dict(unit, points=views, views=views,
+                                  duration=float(sum(p.seconds for p in unit["points"][1:]))))
+                used += views[1:]
+            else:
+                units.append(unit)
+                if unit["kind"] == "approach":
+                    used += [view(part.approach), view(part.start)]
+                elif unit["kind"] == "retract":
+                    used.append(view(part.retract))
+        context = dict(common, name=part_name, units=units, part=k, parts=len(parts), points=used,
+                       approach=view(part.approach), start=view(part.start), retract=view(part.retract),
+                       knots=part.knots, duration=part.duration)
+        files[f"{part_name}.src"] = env.get_template("program.src.j2").render(context)
+        files[f"{part_name}.dat"] = env.get_template("program.dat.j2").render(context)
     check_files(files, max_lines, MAX_BYTES)
     return files
 

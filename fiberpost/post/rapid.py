@@ -16,7 +16,7 @@ from .. import __version__
 from ..cell import Cell
 from ..trajectory import Trajectory
 from .base import (PostError, PostOptions, ProgramPoint, check_files, check_points, pack_units, part_names,
-                   program_name, program_points, program_units, template_environment)
+                   ply_parts, program_name, program_points, program_units, template_environment)
 
 MAX_LINES = 5000           # per module (RoboDK's RAPID post splits there)
 MAX_BYTES = 4_000_000
@@ -53,18 +53,74 @@ def _signal(key: str, value) -> str:
     return value
 
 
+def _common(cell: Cell) -> dict:
+    """What every module of the cell's programs shares: unit, tool data, outputs, speeds."""
+    unit = str(cell.controller.get("unit", "STN1"))
+    if not _IDENTIFIER.match(unit):
+        raise PostError(f"[controller] unit = {unit!r} is not a RAPID mechanical unit name")
+    signals = {k: _signal(k, v) for k, v in dict(cell.controller.get("signals") or {}).items()}
+    feed, cut, compaction = (signals.get(k) for k in ("feed", "cut", "compaction"))
+    tcp_mm = cell.tcp[:3, 3] * 1000.0
+    tool = {
+        "name": "tFiberHead",
+        "xyz": ", ".join(f"{v:.3f}" for v in tcp_mm),
+        "quat": ", ".join(f"{v:.6f}" for v in _quaternion(cell.tcp[:3, :3])),
+        "mass": f"{max(cell.tool_mass, 0.001):.3f}",
+        "cog": ", ".join(f"{v:.3f}" for v in cell.tool_cog * 1000.0),
+    }
+    return {
+        "cell": cell.name, "generator": f"fiberpost {__version__}", "unit": unit, "tool": tool,
+        "at_start": [(o, 1) for o in (compaction, feed) if o is not None],
+        "at_end": [(o, v) for o, v in ((cut, 1), (feed, 0), (compaction, 0)) if o is not None],
+        "after_retract": [(cut, 0)] if cut is not None else [],
+        "safe_speed": SAFE_SPEED, "zone": ZONE,
+    }
+
+
+def emit_ply(cell: Cell, courses: list[Trajectory], links: list, options: PostOptions = PostOptions()
+             ) -> dict[str, str]:
+    """A ply's program, checked: a main module ``NAME.mod`` calling one part module ``NAME_k`` per course in
+    order; part k moves from course k - 1's end to its start with the planned linking moves (timed MoveAbsJ
+    like the course), lays the course and switches the outputs at its ends."""
+    name = program_name(cell, options, "rapid")
+    max_lines = options.max_lines or MAX_LINES
+    dof = cell.robot_dof
+
+    def view(p: ProgramPoint | None) -> dict | None:
+        return None if p is None else {"name": p.name, "jointtarget": jointtarget(p, dof), "seconds": p.seconds}
+
+    env = template_environment("rapid", options.templates)
+    parts = ply_parts(cell, courses, links, "j")
+    names = part_names(name, len(parts), 32)
+    common = dict(_common(cell), knots=sum(p.knots for p in parts), duration=float(sum(p.duration for p in parts)))
+    files = {f"{name}.mod": env.get_template("main.mod.j2").render(dict(common, name=name, part_names=names))}
+    for k, (module, part) in enumerate(zip(names, parts), start=1):
+        units, used = [], []
+        for unit in part.units:
+            if unit["kind"] == "course":
+                views = [view(p) for p in unit["points"]]
+                units.append(dict(unit, points=views))
+                used += views[1:]
+            else:
+                units.append(unit)
+                if unit["kind"] == "approach":
+                    used += [view(part.approach), view(part.start)]
+                elif unit["kind"] == "retract":
+                    used.append(view(part.retract))
+        files[f"{module}.mod"] = env.get_template("program.mod.j2").render(dict(
+            common, name=module, units=units, part=k, parts=len(parts), points=used, approach=view(part.approach),
+            start=view(part.start), retract=view(part.retract), knots=part.knots, duration=part.duration))
+    check_files(files, max_lines, MAX_BYTES)
+    return files
+
+
 def emit(cell: Cell, traj: Trajectory, options: PostOptions = PostOptions()) -> dict[str, str]:
     """The module ``NAME.mod``, checked, as text; or, when it is longer than the line limit, a main module
     calling part modules ``NAME_1`` .. ``NAME_k`` in order, split where the motion stops."""
     name = program_name(cell, options, "rapid")
     max_lines = options.max_lines or MAX_LINES
-    unit = str(cell.controller.get("unit", "STN1"))
-    if not _IDENTIFIER.match(unit):
-        raise PostError(f"[controller] unit = {unit!r} is not a RAPID mechanical unit name")
     points = program_points(cell, traj, "jP", "jApproach", "jRetract")
     check_points(cell, points, traj)
-    signals = {k: _signal(k, v) for k, v in dict(cell.controller.get("signals") or {}).items()}
-    feed, cut, compaction = (signals.get(k) for k in ("feed", "cut", "compaction"))
     dof = cell.robot_dof
 
     def view(p: ProgramPoint) -> dict:
@@ -75,24 +131,9 @@ def emit(cell: Cell, traj: Trajectory, options: PostOptions = PostOptions()) -> 
         if u["kind"] == "course":
             u["views"] = [view(p) for p in u["points"]]
     approach, start, retract = view(points.approach), view(points.course[0]), view(points.retract)
-    tcp_mm = cell.tcp[:3, 3] * 1000.0
-    tool = {
-        "name": "tFiberHead",
-        "xyz": ", ".join(f"{v:.3f}" for v in tcp_mm),
-        "quat": ", ".join(f"{v:.6f}" for v in _quaternion(cell.tcp[:3, :3])),
-        "mass": f"{max(cell.tool_mass, 0.001):.3f}",
-        "cog": ", ".join(f"{v:.3f}" for v in cell.tool_cog * 1000.0),
-    }
     env = template_environment("rapid", options.templates)
-    common = {
-        "cell": cell.name, "generator": f"fiberpost {__version__}", "unit": unit, "tool": tool,
-        "knots": len(points.course), "duration": float(sum(p.seconds for p in points.course)),
-        "approach": approach, "start": start, "retract": retract,
-        "at_start": [(o, 1) for o in (compaction, feed) if o is not None],
-        "at_end": [(o, v) for o, v in ((cut, 1), (feed, 0), (compaction, 0)) if o is not None],
-        "after_retract": [(cut, 0)] if cut is not None else [],
-        "safe_speed": SAFE_SPEED, "zone": ZONE,
-    }
+    common = dict(_common(cell), knots=len(points.course), duration=float(sum(p.seconds for p in points.course)),
+                  approach=approach, start=start, retract=retract)
 
     def used(part: list[dict]) -> list[dict]:
         out = []

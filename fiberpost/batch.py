@@ -1,0 +1,155 @@
+"""Planning many courses at once: across the cores of this machine, or on a Dask cluster.
+
+Each course is planned by :func:`fiberpost.planning.planner.plan`, exactly as
+``fiberpost plan`` plans it (without the baselines, which only compare), so
+the result does not depend on where or in which order it ran. Workers are
+forked (``jobs`` > 1) or Dask workers (``scheduler``, an address of a
+``dask.distributed`` scheduler; the workers need fiberpost installed and the
+cell's files at the same paths). Inside a worker the planner's own second-core
+helpers stay off: the batch is the parallelism.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+from .cell import Cell
+from .errors import FiberpostError
+from .planning.planner import PlanOptions, plan
+from .task import Task
+from .trajectory import Trajectory
+
+Progress = Callable[[int, int, str], None]
+"""Called as progress(done, total, course name) after each course."""
+
+
+@dataclass(frozen=True, eq=False)
+class CourseResult:
+    """One planned course: its trajectory and headline figures, or the error that stopped it."""
+
+    index: int
+    name: str
+    trajectory: Trajectory | None
+    figures: dict[str, Any] = field(default_factory=dict)
+    error: str | None = None
+
+
+def plan_one(cell: Cell, task: Task, options: PlanOptions, index: int) -> CourseResult:
+    """Plan one course of a batch."""
+    t0 = time.perf_counter()
+    try:
+        result = plan(cell, task, options, with_baselines=False)
+    except FiberpostError as exc:
+        return CourseResult(index, task.name, None, error=str(exc))
+    check = result.check
+    figures = {
+        "frames": len(task), "dp_time_s": round(result.dp.best.time_s, 6),
+        "course_time_s": round(result.trajectory.duration, 6), "knots": result.trajectory.knots,
+        "method": result.method, "posture": result.dp.best.name,
+        "velocity_ratio_max": round(max(check.velocity_ratio.values()), 6),
+        "acceleration_ratio_max": round(max(check.acceleration_ratio.values()), 6),
+        "path_deviation_max_mm": round((check.path_deviation_max or 0.0) * 1000, 6),
+        "clearance_min_mm": None if check.clearance is None else round(check.clearance[0] * 1000, 3),
+        "nodes_removed_collision": int((result.dp.graph.cause == 4).sum()),
+        "plan_s": time.perf_counter() - t0,
+    }
+    return CourseResult(index, task.name, result.trajectory, figures)
+
+
+_BATCH: tuple | None = None     # (cell, tasks, options) for forked workers: inherited, never pickled
+
+
+def _forked(index: int) -> CourseResult:
+    cell, tasks, options = _BATCH
+    return _in_worker(cell, tasks[index], options, index)
+
+
+def _in_worker(cell: Cell, task: Task, options: PlanOptions, index: int) -> CourseResult:
+    """plan_one in a batch worker, whose planner may not fork helpers of its own."""
+    from .parallel import set_serial
+
+    set_serial(True)
+    return plan_one(cell, task, options, index)
+
+
+def plan_courses(cell: Cell, tasks: list[Task], options: PlanOptions = PlanOptions(), jobs: int | None = None,
+                 scheduler: str | None = None, progress: Progress | None = None) -> list[CourseResult]:
+    """Plan every course; results in the courses' order, the same whatever ``jobs`` or ``scheduler``.
+
+    ``jobs``: worker processes on this machine (default: every core; 1 plans
+    here, one course after the other). ``scheduler``: plan on the Dask cluster
+    at that address instead.
+    """
+    total = len(tasks)
+    done: list[CourseResult] = []
+
+    def finished(result: CourseResult) -> None:
+        done.append(result)
+        if progress is not None:
+            progress(len(done), total, result.name)
+
+    if scheduler is not None:
+        _on_dask(cell, tasks, options, scheduler, finished)
+    else:
+        jobs = jobs or os.cpu_count() or 1
+        if jobs < 1:
+            raise FiberpostError(f"--jobs {jobs}: at least one worker is needed")
+        if jobs == 1 or total < 2 or "fork" not in multiprocessing.get_all_start_methods():
+            for index, task in enumerate(tasks):
+                finished(plan_one(cell, task, options, index))
+        else:
+            global _BATCH
+            _BATCH = (cell, tasks, options)
+            try:
+                with multiprocessing.get_context("fork").Pool(min(jobs, total)) as pool:
+                    for result in pool.imap_unordered(_forked, range(total)):
+                        finished(result)
+            finally:
+                _BATCH = None
+    return sorted(done, key=lambda r: r.index)
+
+
+def _on_dask(cell: Cell, tasks: list[Task], options: PlanOptions, scheduler: str,
+             finished: Callable[[CourseResult], None]) -> None:
+    try:
+        from distributed import Client, as_completed
+    except ImportError:
+        raise FiberpostError("--scheduler needs dask.distributed: pip install 'fiberpost[cluster]'") from None
+    try:
+        client = Client(scheduler, timeout="10s")
+    except (OSError, TimeoutError) as exc:
+        raise FiberpostError(f"--scheduler {scheduler}: cannot reach the Dask scheduler ({exc})") from None
+    try:
+        futures = client.map(_in_worker, [cell] * len(tasks), tasks, [options] * len(tasks), range(len(tasks)),
+                             pure=False)
+        for future in as_completed(futures):
+            finished(future.result())
+    finally:
+        client.close()
+
+
+class ProgressBar:
+    """A one-line progress bar on stderr: redrawn in place on a terminal, a line per tenth otherwise."""
+
+    def __init__(self, label: str, stream=None, width: int = 30):
+        self.label, self.stream, self.width = label, stream or sys.stderr, width
+        self.start = time.perf_counter()
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self._last_tenth = -1
+
+    def __call__(self, done: int, total: int, name: str) -> None:
+        elapsed = time.perf_counter() - self.start
+        filled = int(self.width * done / max(total, 1))
+        line = (f"{self.label} [{'#' * filled}{'.' * (self.width - filled)}] {done}/{total} "
+                f"{elapsed:.1f} s ({name})")
+        if self.tty:
+            self.stream.write("\r" + line + ("\n" if done == total else ""))
+        elif done * 10 // max(total, 1) > self._last_tenth or done == total:
+            self._last_tenth = done * 10 // max(total, 1)
+            self.stream.write(line + "\n")
+        self.stream.flush()

@@ -1,0 +1,89 @@
+"""Linking moves between the courses of a ply: retract, transfer, approach.
+
+From the end of one course the head lifts ``approach_mm`` along tool -Z (the
+retract point of the program), moves to the approach point above the next
+course's start, and descends onto it: three rest-to-rest moves, each on the
+straight line in joint space between its ends (the path of a synchronized
+PTP / MoveAbsJ), timed time-optimally under the cell's joint velocity and
+acceleration limits (TOPP-RA and the knot fit of :mod:`.timing`; the lay-up
+speed does not apply off the part). Each move is checked for collisions on
+samples spaced by :meth:`~fiberpost.collision.Scene.edge_samples` and against
+every joint limit before it is returned.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..cell import Cell
+from ..check import check_trajectory
+from ..collision import Scene
+from ..errors import PlanningError
+from ..trajectory import Trajectory
+from .timing import fit_knots, time_optimal
+
+LINK_KNOTS = 9           # knots along each straight move (collinear: the spline stays on the line)
+PIECES = ("retract", "transfer", "approach")
+
+
+@dataclass(frozen=True, eq=False)
+class Link:
+    """The moves from the end of one course to the start of the next: (name, trajectory) per move, and the
+    smallest clearance on them (m; None without collision geometry) with its pair."""
+
+    moves: tuple[tuple[str, Trajectory], ...]
+    clearance_min: float | None
+    pair: str
+
+    @property
+    def duration(self) -> float:
+        return float(sum(traj.duration for _, traj in self.moves))
+
+
+def straight_move(cell: Cell, q_from: np.ndarray, q_to: np.ndarray) -> Trajectory:
+    """The fastest rest-to-rest motion along the joint-space line from q_from to q_to, as trajectory knots."""
+    free = dataclasses.replace(cell, layup_speed=None)
+    s = np.arange(LINK_KNOTS, dtype=float)
+    q = q_from + (s / (LINK_KNOTS - 1))[:, None] * (np.asarray(q_to) - q_from)
+    timing = time_optimal(free, s, q)
+    return fit_knots(free, timing.time_at(s), q, np.full(LINK_KNOTS, -1, dtype=np.int64))
+
+
+def plan_link(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, scene: Scene | None, label: str) -> Link:
+    """The link from a course's last knot ``q_end`` to the next course's first knot ``q_start`` (axis values,
+    rad). ``label`` names the two courses in errors. Raises PlanningError when a move collides or the lifted
+    points cannot be reached."""
+    from ..post.base import PostError, lifted_point, posture_of
+
+    try:
+        retract = lifted_point(cell, q_end, posture_of(cell, q_end))
+        approach = lifted_point(cell, q_start, posture_of(cell, q_start))
+    except PostError as exc:
+        raise PlanningError(f"link {label}: {exc}") from None
+    free = dataclasses.replace(cell, layup_speed=None)
+    moves = []
+    best, pair = None, ""
+    for name, a, b in zip(PIECES, (q_end, retract, approach), (retract, approach, q_start)):
+        if np.max(np.abs(b - a)) < 1e-9:
+            continue
+        traj = straight_move(cell, a, b)
+        result = check_trajectory(traj, free, None, collision=False)
+        if not result.ok:
+            raise PlanningError(f"link {label}, {name}: " + "; ".join(result.violations))
+        if scene is not None:
+            samples = np.vstack([a, scene.edge_samples(a, b), b])
+            distance, pairs = scene.distances(samples)
+            worst = int(np.argmin(distance))
+            if distance[worst] < scene.clearance:
+                raise PlanningError(
+                    f"link {label}: the {name} move collides: {pairs[worst]} {distance[worst] * 1000:.1f} mm "
+                    f"apart, below the clearance {scene.clearance * 1000:g} mm, at "
+                    f"{np.degrees(samples[worst]).round(2).tolist()} deg; move the fixture or change the "
+                    "course order")
+            if best is None or distance[worst] < best:
+                best, pair = float(distance[worst]), pairs[worst]
+        moves.append((name, traj))
+    return Link(tuple(moves), best, pair)

@@ -1,0 +1,162 @@
+"""A whole ply: every course planned (in parallel), the linking moves between them, one program and one CAN
+stream for the ply, and its summary; everything checked before anything is written."""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .batch import CourseResult, Progress, plan_courses
+from .cell import Cell
+from .collision import scene_for
+from .errors import FiberpostError, PlanningError
+from .output import write_files
+from .planning.link import Link, plan_link
+from .planning.planner import PlanOptions
+from .ply import Ply
+from .trajectory import Trajectory, trajectory_csv
+
+
+@dataclass(frozen=True, eq=False)
+class Timeline:
+    """Rest-to-rest trajectories played one after another: the ply's motion in time.
+
+    Looks like a :class:`~fiberpost.trajectory.Trajectory` to what samples it
+    (``duration``, ``t``, ``spline()``): each piece's clamped spline over its
+    own time span; consecutive pieces meet at rest in the same axis values.
+    """
+
+    pieces: tuple[Trajectory, ...]
+
+    @property
+    def offsets(self) -> np.ndarray:
+        return np.concatenate([[0.0], np.cumsum([p.duration for p in self.pieces])])
+
+    @property
+    def duration(self) -> float:
+        return float(self.offsets[-1])
+
+    @property
+    def t(self) -> np.ndarray:
+        return np.concatenate([self.pieces[0].t[:1]] + [p.t[1:] - p.t[0] + o
+                                                         for p, o in zip(self.pieces, self.offsets)])
+
+    def spline(self):
+        splines = [p.spline() for p in self.pieces]
+        offsets = self.offsets
+
+        def evaluate(t, nu: int = 0):
+            t = np.atleast_1d(np.asarray(t, dtype=float))
+            which = np.clip(np.searchsorted(offsets, t, side="right") - 1, 0, len(splines) - 1)
+            out = np.empty((len(t), self.pieces[0].q.shape[1]))
+            for k in np.unique(which):
+                sel = which == k
+                out[sel] = splines[k](np.minimum(t[sel] - offsets[k] + self.pieces[k].t[0], self.pieces[k].t[-1]), nu)
+            return out
+
+        return evaluate
+
+
+@dataclass(frozen=True, eq=False)
+class PlyPlan:
+    """Every course's result, the links between consecutive courses and the ply's timeline."""
+
+    ply: Ply
+    courses: tuple[CourseResult, ...]
+    links: tuple[Link, ...]
+    timeline: Timeline
+    summary: dict[str, Any] = field(default_factory=dict)
+
+
+def plan_ply(cell: Cell, ply: Ply, options: PlanOptions = PlanOptions(), jobs: int | None = None,
+             scheduler: str | None = None, progress: Progress | None = None) -> PlyPlan:
+    """Plan every course of the ply and link them; raise PlanningError naming every course that failed."""
+    t0 = time.perf_counter()
+    courses = plan_courses(cell, list(ply.courses), options, jobs, scheduler, progress)
+    failed = [c for c in courses if c.error is not None]
+    if failed:
+        raise PlanningError(f"{len(failed)} of {len(courses)} courses of ply {ply.name} cannot be planned; "
+                            "nothing written:\n" + "\n".join(f"  course {c.index + 1} ({c.name}): {c.error}"
+                                                             for c in failed))
+    t1 = time.perf_counter()
+    scene = scene_for(cell) if options.collision else None
+    links = tuple(plan_link(cell, a.trajectory.q[-1], b.trajectory.q[0], scene,
+                            f"{a.index + 1} ({a.name}) -> {b.index + 1} ({b.name})")
+                  for a, b in zip(courses[:-1], courses[1:]))
+    pieces: list[Trajectory] = []
+    for k, course in enumerate(courses):
+        if k:
+            pieces += [traj for _, traj in links[k - 1].moves]
+        pieces.append(course.trajectory)
+    timeline = Timeline(tuple(pieces))
+    t2 = time.perf_counter()
+    lay_up = sum(c.trajectory.duration for c in courses)
+    linking = sum(link.duration for link in links)
+    warnings = [f"course {c.index + 1} ({c.name}): closest pair {c.figures['clearance_min_mm']:.1f} mm apart"
+                for c in courses if c.figures["clearance_min_mm"] is not None
+                and c.figures["clearance_min_mm"] < 2 * (scene.clearance * 1000 if scene else 0)]
+    summary = {
+        "ply": ply.name, "cell": cell.name, "courses": len(courses),
+        "ply_time_s": round(timeline.duration, 6), "lay_up_time_s": round(lay_up, 6),
+        "linking_time_s": round(linking, 6),
+        "per_course": [dict(index=c.index + 1, name=c.name,
+                            **{k: v for k, v in c.figures.items() if k != "plan_s"}) for c in courses],
+        "links": [{"from": k + 1, "to": k + 2, "time_s": round(link.duration, 6),
+                   "moves": {name: round(traj.duration, 6) for name, traj in link.moves},
+                   "clearance_min_mm": None if link.clearance_min is None else round(link.clearance_min * 1000, 3),
+                   "pair": link.pair} for k, link in enumerate(links)],
+        "warnings": warnings,
+        "collision_checked": bool(options.collision),
+    }
+    plan_timing = {"plan_courses_s": t1 - t0, "links_s": t2 - t1}
+    return PlyPlan(ply, tuple(courses), links, timeline, dict(summary, _timing=plan_timing))
+
+
+def ply_files(cell: Cell, result: PlyPlan, target: str | None = None, post_options=None
+              ) -> dict[str, dict[str, str | bytes]]:
+    """Folder -> {file: content} of the ply: courses/, links/, the program folder and summary.json; the CAN
+    stream is built and checked too (written by :func:`write_ply`)."""
+    width = len(str(len(result.courses)))
+    files: dict[str, dict[str, str | bytes]] = {"courses": {}, "links": {}}
+    for c in result.courses:
+        stem = f"{c.index + 1:0{width}d}_{c.name}"
+        files["courses"][f"{stem}.csv"] = trajectory_csv(c.trajectory)
+    for k, link in enumerate(result.links):
+        for name, traj in link.moves:
+            files["links"][f"{k + 1:0{width}d}-{k + 2:0{width}d}_{name}.csv"] = trajectory_csv(traj)
+    return files
+
+
+def ply_stream(cell: Cell, result: PlyPlan):
+    """The ply's CAN stream (CiA 402 CSP) over the whole timeline, checked; None without a [drive] table."""
+    if not cell.drive:
+        return None
+    from .canbus.check import check_stream
+    from .canbus.stream import build_stream, settings_for
+
+    settings = settings_for(cell)
+    stream, _ = build_stream(result.timeline, settings)
+    problems = check_stream(stream, settings, result.timeline)
+    if problems:
+        raise FiberpostError("the ply's CAN stream would break the cell's limits, nothing written: "
+                             + "; ".join(problems))
+    return stream
+
+
+def write_ply(out: Path, files: dict[str, dict[str, str | bytes]], summary: dict[str, Any], stream) -> list[Path]:
+    from .canbus.files import write_stream
+
+    written: list[Path] = []
+    for folder, content in files.items():
+        written += write_files(out / folder, content)
+    if stream is not None:
+        write_stream(out / "can" / "ply.log", stream)
+        written.append(out / "can" / "ply.log")
+    public = {k: v for k, v in summary.items() if not k.startswith("_")}
+    written += write_files(out, {"summary.json": json.dumps(public, indent=2) + "\n"})
+    return written
