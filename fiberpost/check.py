@@ -182,7 +182,7 @@ def check_trajectory(traj: Trajectory, cell: Cell, task: Task | None = None,
                               f"{cell.path_tolerance * 1000 * grow:.4f} mm")
     clearance = None
     if collision:
-        from .collision import scene_for
+        from .collision import gap_text, scene_for
 
         scene = scene_for(cell)
         if scene is not None:
@@ -192,7 +192,7 @@ def check_trajectory(traj: Trajectory, cell: Cell, task: Task | None = None,
             clearance = (float(distance[worst]), pairs[worst], float(t_col[worst]))
             if distance[worst] < scene.clearance:
                 close = distance < scene.clearance
-                violations.append(f"collision clearance: {pairs[worst]} {distance[worst] * 1000:.1f} mm apart at "
+                violations.append(f"collision clearance: {pairs[worst]} {gap_text(distance[worst])} at "
                                   f"t = {t_col[worst]:.3f} s, below {scene.clearance * 1000:g} mm "
                                   f"({int(close.sum())} samples between {t_col[close][0]:.3f} and "
                                   f"{t_col[close][-1]:.3f} s)")

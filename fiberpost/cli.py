@@ -157,19 +157,29 @@ def plan(cell: str, task: str | None, out: Path, step: float | None,
 @click.option("--tolerance", type=float, default=0.0, show_default=True, metavar="PCT",
               help="Allowed excess over the velocity, acceleration, TCP speed and path deviation limits, in %.")
 @click.option("--no-collision", is_flag=True, help="Skip the collision clearance check.")
+@click.option("--link", is_flag=True,
+              help="TRAJECTORY is a linking move (fiberpost ply's links/): off the course, so no task and no "
+                   "lay-up speed.")
 @_clearance()
 def check(trajectory: Path, cell_spec: str, task_spec: str | None, tolerance: float, no_collision: bool,
-          clearance: float | None) -> None:
+          link: bool, clearance: float | None) -> None:
     """Check TRAJECTORY (a trajectory.csv) against every limit of the cell and the task.
 
     Rebuilds the clamped cubic spline through the knots; exits 1 listing every violation.
     """
+    from .cell import load_cell
     from .check import check_trajectory
+    from .resources import resolve_cell
     from .trajectory import read_trajectory_csv
 
     if not (math.isfinite(tolerance) and tolerance >= 0):
         raise click.BadParameter(f"must be a non-negative percentage, got {tolerance}", param_hint="--tolerance")
-    the_cell, the_task = _load(cell_spec, task_spec)
+    if link:
+        if task_spec is not None:
+            raise click.BadParameter("a linking move has no task", param_hint="--task")
+        the_cell, the_task = dataclasses.replace(load_cell(resolve_cell(cell_spec)), layup_speed=None), None
+    else:
+        the_cell, the_task = _load(cell_spec, task_spec)
     the_cell = _with_clearance(the_cell, clearance)
     traj = read_trajectory_csv(trajectory, the_cell.axes)
     result = check_trajectory(traj, the_cell, the_task, tolerance / 100.0, collision=not no_collision)

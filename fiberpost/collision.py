@@ -35,6 +35,11 @@ EDGE_STEP_MIN = 0.002
 """m: the smallest interpolation step of :meth:`Scene.edge_samples` (used when the clearance is below it)."""
 
 
+def gap_text(distance: float) -> str:
+    """A distance as the messages print it: "12.3 mm apart", or "in contact" when the bodies touch."""
+    return "in contact" if distance <= 0 else f"{distance * 1000:.1f} mm apart"
+
+
 @dataclass(frozen=True, eq=False)
 class Body:
     """A collision shape: its name, what carries it (a URDF link, "flange", "world" or "workpiece"), its pose

@@ -46,6 +46,11 @@ class Timeline:
         return np.concatenate([self.pieces[0].t[:1]] + [p.t[1:] - p.t[0] + o
                                                          for p, o in zip(self.pieces, self.offsets)])
 
+    @property
+    def q(self) -> np.ndarray:
+        """The knots' axis values, each junction once (as :attr:`t`)."""
+        return np.concatenate([self.pieces[0].q[:1]] + [p.q[1:] for p in self.pieces])
+
     def spline(self):
         splines = [p.spline() for p in self.pieces]
         offsets = self.offsets

@@ -8,7 +8,9 @@ PTP / MoveAbsJ), timed time-optimally under the cell's joint velocity and
 acceleration limits (TOPP-RA and the knot fit of :mod:`.timing`; the lay-up
 speed does not apply off the part). Each move is checked for collisions on
 samples spaced by :meth:`~fiberpost.collision.Scene.edge_samples` and against
-every joint limit before it is returned.
+every joint limit before it is returned. When a move collides at the cell's
+``approach_mm``, the head is lifted 3 and then 6 times as far before the
+transfer; the lowest height whose three moves are all clear is taken.
 """
 
 from __future__ import annotations
@@ -20,13 +22,14 @@ import numpy as np
 
 from ..cell import Cell
 from ..check import check_trajectory
-from ..collision import Scene
+from ..collision import Scene, gap_text
 from ..errors import PlanningError
 from ..trajectory import Trajectory
 from .timing import fit_knots, time_optimal
 
 LINK_KNOTS = 9           # knots along each straight move (collinear: the spline stays on the line)
 PIECES = ("retract", "transfer", "approach")
+LIFTS = (1.0, 3.0, 6.0)  # retract heights tried, in multiples of approach_mm, lowest first
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,15 +61,38 @@ def plan_link(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, scene: Scene |
     points cannot be reached."""
     from ..post.base import PostError, lifted_point, posture_of
 
-    try:
-        retract = lifted_point(cell, q_end, posture_of(cell, q_end))
-        approach = lifted_point(cell, q_start, posture_of(cell, q_start))
-    except PostError as exc:
-        raise PlanningError(f"link {label}: {exc}") from None
+    problems = []
+
+    def clear(q: np.ndarray) -> np.ndarray:
+        return scene.distances(q, cutoff=scene.clearance)[0] >= scene.clearance
+
+    accept = None if scene is None else clear
+    for factor in LIFTS:
+        lift = factor * cell.approach
+        try:
+            retract = lifted_point(cell, q_end, posture_of(cell, q_end), lift, accept)
+            approach = lifted_point(cell, q_start, posture_of(cell, q_start), lift, accept)
+        except PostError as exc:
+            problems.append(str(exc))
+            continue
+        try:
+            return _moves(cell, (q_end, retract, approach, q_start), scene, label)
+        except _Collides as exc:
+            problems.append(f"lifted {lift * 1000:.0f} mm: {exc}")
+    raise PlanningError(f"link {label}: no clear linking move; " + "; ".join(problems)
+                        + "; move the fixture or change the course order")
+
+
+class _Collides(Exception):
+    pass
+
+
+def _moves(cell: Cell, corners: tuple[np.ndarray, ...], scene: Scene | None, label: str) -> Link:
+    """The three straight moves through the corners, timed and checked; _Collides when one is not clear."""
     free = dataclasses.replace(cell, layup_speed=None)
     moves = []
     best, pair = None, ""
-    for name, a, b in zip(PIECES, (q_end, retract, approach), (retract, approach, q_start)):
+    for name, a, b in zip(PIECES, corners[:-1], corners[1:]):
         if np.max(np.abs(b - a)) < 1e-9:
             continue
         traj = straight_move(cell, a, b)
@@ -78,11 +104,9 @@ def plan_link(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, scene: Scene |
             distance, pairs = scene.distances(samples)
             worst = int(np.argmin(distance))
             if distance[worst] < scene.clearance:
-                raise PlanningError(
-                    f"link {label}: the {name} move collides: {pairs[worst]} {distance[worst] * 1000:.1f} mm "
-                    f"apart, below the clearance {scene.clearance * 1000:g} mm, at "
-                    f"{np.degrees(samples[worst]).round(2).tolist()} deg; move the fixture or change the "
-                    "course order")
+                raise _Collides(f"the {name} move collides: {pairs[worst]} {gap_text(distance[worst])}, below the "
+                                f"clearance {scene.clearance * 1000:g} mm, at "
+                                f"{np.degrees(samples[worst]).round(2).tolist()} deg")
             if best is None or distance[worst] < best:
                 best, pair = float(distance[worst]), pairs[worst]
         moves.append((name, traj))

@@ -87,21 +87,26 @@ def program_points(cell: Cell, traj: Trajectory, prefix: str, approach_name: str
 _Q_P_SEARCH = np.radians(np.concatenate([[0.0], np.repeat(np.arange(1, 31), 2) * np.tile([1, -1], 30)]))
 
 
-def lifted_point(cell: Cell, q: np.ndarray, posture: int) -> np.ndarray:
-    """The point ``approach_mm`` along tool -Z from the course end q, same posture and turns.
+def lifted_point(cell: Cell, q: np.ndarray, posture: int, distance: float | None = None,
+                 accept=None) -> np.ndarray:
+    """The point ``approach_mm`` (or ``distance``, m) along tool -Z from the course end q, same posture and
+    turns; ``accept`` (axis values (N, axes) -> bool (N,)) may refuse candidates (a collision filter).
 
     The positioner stays where it is when the lifted pose can be reached so;
     otherwise the nearest q_p within 30 degrees (1-degree steps) that reaches it.
     """
+    lift = cell.approach if distance is None else distance
     frame = reached_frames(cell, q[None])
-    frame[:, :3, 3] += cell.approach * frame[:, :3, 2]
+    frame[:, :3, 3] += lift * frame[:, :3, 2]
     q_p = q[-1] + _Q_P_SEARCH
     # The task frame is fixed to the part: turning the positioner turns it with the part.
     frames = np.repeat(frame, len(q_p), axis=0)
     sol = solve_path(cell, frames, q_p, posture, np.repeat(q[None, :-1], len(q_p), axis=0), singularity_margin=0.0)
     ok = np.flatnonzero(sol.ok)
+    if accept is not None and ok.size:
+        ok = ok[accept(sol.q[ok])]
     if ok.size == 0:
-        raise PostError(f"no approach or retract point {cell.approach * 1000:.1f} mm along tool -Z from "
+        raise PostError(f"no approach or retract point {lift * 1000:.1f} mm along tool -Z from "
                         f"{np.degrees(q).round(3).tolist()} inside the limits (posture {posture}, q_p within "
                         "30 degrees)")
     return sol.q[ok[0]]
