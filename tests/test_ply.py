@@ -74,7 +74,8 @@ def test_ply_end_to_end(planned, kr210):
     for course in summary["per_course"]:
         assert 3.2 < course["course_time_s"] < 3.4 and course["velocity_ratio_max"] <= 1.0
     for link in summary["links"]:
-        assert set(link["moves"]) == {"retract", "transfer", "approach"}
+        assert {"retract", "transfer", "approach"} <= set(link["moves"]) <= {"retract", "transfer", "transfer_2",
+                                                                           "approach"}
         assert link["clearance_min_mm"] >= 10.0
     assert "ply three: 3 courses" in run.stdout and "planning 3 courses" in run.stderr
     # Every file checks on its own: courses against the limits, links as linking moves.
@@ -83,7 +84,7 @@ def test_ply_end_to_end(planned, kr210):
                           str(Path(read_ply_path(planned)) / (csv.stem.split("_", 1)[1] + ".csv")))
         assert check.returncode == 0, check.stderr
     links = sorted((out / "links").glob("*.csv"))
-    assert len(links) == 6
+    assert len(links) == sum(len(link["moves"]) for link in summary["links"]) >= 6
     for csv in links:
         check = fiberpost("check", str(csv), "--cell", "kr210-mandrel", "--link")
         assert check.returncode == 0, check.stderr
@@ -108,10 +109,11 @@ def test_ply_program_reads_back_as_the_timeline(planned, kr210):
     program = krl.read(files, "FP_HELIX45", kr210.axes)
     courses = [read_trajectory_csv(p, kr210.axes) for p in sorted((out / "courses").glob("*.csv"))]
     links = sorted((out / "links").glob("*.csv"))
-    order = {"retract": 0, "transfer": 1, "approach": 2}
+    order = {"retract": 0, "transfer": 1, "transfer_2": 2, "approach": 3}
     pieces = [courses[0]]
     for k in range(1, 3):
-        moves = sorted((p for p in links if p.name.startswith(f"{k}-")), key=lambda p: order[p.stem.split("_")[1]])
+        moves = sorted((p for p in links if p.name.startswith(f"{k}-")),
+                       key=lambda p: order[p.stem.split("_", 1)[1]])
         pieces += [read_trajectory_csv(p, kr210.axes) for p in moves] + [courses[k]]
     timeline = Timeline(tuple(pieces))
     assert len(program.t) == len(timeline.t)

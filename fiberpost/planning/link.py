@@ -8,9 +8,13 @@ PTP / MoveAbsJ), timed time-optimally under the cell's joint velocity and
 acceleration limits (TOPP-RA and the knot fit of :mod:`.timing`; the lay-up
 speed does not apply off the part). Each move is checked for collisions on
 samples spaced by :meth:`~fiberpost.collision.Scene.edge_samples` and against
-every joint limit before it is returned. When a move collides at the cell's
-``approach_mm``, the head is lifted 3 and then 6 times as far before the
-transfer; the lowest height whose three moves are all clear is taken.
+every joint limit before it is returned. The lifted points take the
+positioner angle nearest the course's whose pose is clear. For the transfer
+the straight move is tried first, then two moves: the positioner first (the
+part turns under the lifted head), then the robot; or the robot first; then
+two moves through the midpoint with the wrist straightened and the arm
+raised (6-axis robots). When all collide at the cell's ``approach_mm``, the head is lifted 3 and then 6
+times as far. The first clear sequence is taken.
 """
 
 from __future__ import annotations
@@ -28,7 +32,6 @@ from ..trajectory import Trajectory
 from .timing import fit_knots, time_optimal
 
 LINK_KNOTS = 9           # knots along each straight move (collinear: the spline stays on the line)
-PIECES = ("retract", "transfer", "approach")
 LIFTS = (1.0, 3.0, 6.0)  # retract heights tried, in multiples of approach_mm, lowest first
 
 
@@ -75,10 +78,19 @@ def plan_link(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, scene: Scene |
         except PostError as exc:
             problems.append(str(exc))
             continue
-        try:
-            return _moves(cell, (q_end, retract, approach, q_start), scene, label)
-        except _Collides as exc:
-            problems.append(f"lifted {lift * 1000:.0f} mm: {exc}")
+        # The transfer: straight, or the positioner first (the part turns under the lifted head) and then
+        # the robot, or the robot first.
+        turned = np.append(retract[:-1], approach[-1])
+        moved = np.append(approach[:-1], retract[-1])
+        sequences = [(q_end, retract, approach, q_start), (q_end, retract, turned, approach, q_start),
+                     (q_end, retract, moved, approach, q_start)]
+        sequences += [(q_end, retract, via, approach, q_start) for via in _vias(cell, retract, approach)]
+        for corners in sequences:
+            try:
+                return _moves(cell, corners, scene, label)
+            except _Collides as exc:
+                failure = exc
+        problems.append(f"lifted {lift * 1000:.0f} mm: {failure}")
     raise PlanningError(f"link {label}: no clear linking move; " + "; ".join(problems)
                         + "; move the fixture or change the course order")
 
@@ -87,12 +99,36 @@ class _Collides(Exception):
     pass
 
 
+_VIA_A2_DEG = (0.0, -15.0, -30.0)     # the arm raised (KUKA/ABB A2 towards the back)
+_VIA_A5_SCALE = (0.5, 0.0)           # the wrist straightened: the head in line with the forearm
+
+
+def _vias(cell: Cell, a: np.ndarray, b: np.ndarray) -> list[np.ndarray]:
+    """Intermediate configurations for a transfer from a to b that keeps colliding: the midpoint with the
+    wrist straightened (A5 halved, then zero) and the arm raised (A2 0, 15, 30 deg back), inside the limits;
+    for 6-axis robots."""
+    if cell.robot_dof != 6:
+        return []
+    lim = cell.limit_arrays()
+    mid = (a + b) / 2
+    out = []
+    for d_a2 in _VIA_A2_DEG:
+        for scale in _VIA_A5_SCALE:
+            via = mid.copy()
+            via[1] += np.radians(d_a2)
+            via[4] *= scale
+            out.append(np.clip(via, lim["min"], lim["max"]))
+    return out
+
+
 def _moves(cell: Cell, corners: tuple[np.ndarray, ...], scene: Scene | None, label: str) -> Link:
     """The three straight moves through the corners, timed and checked; _Collides when one is not clear."""
     free = dataclasses.replace(cell, layup_speed=None)
     moves = []
     best, pair = None, ""
-    for name, a, b in zip(PIECES, corners[:-1], corners[1:]):
+    names = ("retract", "transfer", "approach") if len(corners) == 4 else ("retract", "transfer", "transfer_2",
+                                                                             "approach")
+    for name, a, b in zip(names, corners[:-1], corners[1:]):
         if np.max(np.abs(b - a)) < 1e-9:
             continue
         traj = straight_move(cell, a, b)
