@@ -90,9 +90,7 @@ def plan_ply(cell: Cell, ply: Ply, options: PlanOptions = PlanOptions(), jobs: i
                                                              for c in failed))
     t1 = time.perf_counter()
     scene = scene_for(cell) if options.collision else None
-    links = tuple(plan_link(cell, a.trajectory.q[-1], b.trajectory.q[0], scene,
-                            f"{a.index + 1} ({a.name}) -> {b.index + 1} ({b.name})")
-                  for a, b in zip(courses[:-1], courses[1:]))
+    links = _plan_links(cell, courses, scene, jobs if scheduler is None else None)
     pieces: list[Trajectory] = []
     for k, course in enumerate(courses):
         if k:
@@ -120,6 +118,44 @@ def plan_ply(cell: Cell, ply: Ply, options: PlanOptions = PlanOptions(), jobs: i
     }
     plan_timing = {"plan_courses_s": t1 - t0, "links_s": t2 - t1}
     return PlyPlan(ply, tuple(courses), links, timeline, dict(summary, _timing=plan_timing))
+
+
+_LINKS: tuple | None = None      # (cell, courses, scene) for forked workers
+
+
+def _link(k: int) -> Link | str:
+    cell, courses, scene = _LINKS
+    a, b = courses[k], courses[k + 1]
+    try:
+        return plan_link(cell, a.trajectory.q[-1], b.trajectory.q[0], scene,
+                         f"{a.index + 1} ({a.name}) -> {b.index + 1} ({b.name})")
+    except PlanningError as exc:
+        return str(exc)
+
+
+def _plan_links(cell: Cell, courses: list[CourseResult], scene, jobs: int | None) -> tuple[Link, ...]:
+    """The links between consecutive courses, on ``jobs`` forked workers (default every core); raise
+    PlanningError naming every link that cannot be made."""
+    import multiprocessing
+    import os
+
+    global _LINKS
+    count = len(courses) - 1
+    jobs = jobs or os.cpu_count() or 1
+    _LINKS = (cell, courses, scene)
+    try:
+        if jobs > 1 and count > 1 and "fork" in multiprocessing.get_all_start_methods():
+            with multiprocessing.get_context("fork").Pool(min(jobs, count)) as pool:
+                found = pool.map(_link, range(count))
+        else:
+            found = [_link(k) for k in range(count)]
+    finally:
+        _LINKS = None
+    failed = [f for f in found if isinstance(f, str)]
+    if failed:
+        raise PlanningError(f"{len(failed)} of {count} links cannot be made clear; nothing written:\n"
+                            + "\n".join(f"  {f}" for f in failed))
+    return tuple(found)
 
 
 def ply_files(cell: Cell, result: PlyPlan, target: str | None = None, post_options=None

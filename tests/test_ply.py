@@ -143,9 +143,9 @@ def test_ply_output_is_the_same_on_one_core_and_on_a_dask_cluster(planned, three
 
 
 def test_links_go_around_obstacles_and_are_refused_when_none_is_clear(planned, kr210):
-    # A ball where the link's head passes halfway along its transfer, again and again: each new link keeps
-    # the clearance on its 2 ms samples (another q_p for the lifted points, or a higher lift), until no way is
-    # left and the link is refused naming the courses and what is in the way.
+    # A ball where the link's head passes halfway along its transfer, again and again: each new link goes
+    # another way and keeps the clearance on its 2 ms samples. A ball on the head at the course's end blocks
+    # every way: the link is refused naming the courses and what is in the way.
     import dataclasses
 
     from fiberpost.check import check_trajectory
@@ -158,21 +158,25 @@ def test_links_go_around_obstacles_and_are_refused_when_none_is_clear(planned, k
     out, _ = planned
     courses = [read_trajectory_csv(p, kr210.axes) for p in sorted((out / "courses").glob("*.csv"))]
     q_end, q_start = courses[0].q[-1], courses[1].q[0]
+
+    def ball(q, n):
+        head = (kr210.robot_base @ forward(kr210, q[None, :-1]))[0] @ np.array([0, 0, 0.25, 1])
+        return {"name": f"ball {n}", "frame": "world", "shape": "sphere", "radius": 60.0,
+                "xyz": (head[:3] * 1000).tolist(), "abc": [0.0, 0.0, 0.0]}
+
     balls, routes = [], []
-    with pytest.raises(PlanningError, match=r"link 1 -> 2: no clear linking move.*ball"):
-        for _ in range(8):
-            cell = dataclasses.replace(kr210, collision={**kr210.collision, "fixtures": balls},
-                                       layup_speed=None)
-            link = plan_link(cell, q_end, q_start, scene_for(cell), "1 -> 2")
-            for _, move in link.moves:
-                assert check_trajectory(move, cell, None).ok
-            routes.append(link)
-            transfer = dict(link.moves)["transfer"]
-            q = transfer.spline()(transfer.duration / 2)
-            head = (kr210.robot_base @ forward(kr210, q[None, :-1]))[0] @ np.array([0, 0, 0.25, 1])
-            balls = balls + [{"name": f"ball {len(balls) + 1}", "frame": "world", "shape": "sphere",
-                              "radius": 60.0, "xyz": (head[:3] * 1000).tolist(), "abc": [0.0, 0.0, 0.0]}]
-    assert len(routes) >= 2                 # at least one obstacle was gone round
+    for n in range(3):
+        cell = dataclasses.replace(kr210, collision={**kr210.collision, "fixtures": balls}, layup_speed=None)
+        link = plan_link(cell, q_end, q_start, scene_for(cell), "1 -> 2")
+        for _, move in link.moves:
+            assert check_trajectory(move, cell, None).ok
+        routes.append([move.q.tobytes() for _, move in link.moves])
+        transfer = dict(link.moves)["transfer"]
+        balls = balls + [ball(transfer.spline()(transfer.duration / 2), n + 1)]
+    assert len({tuple(r) for r in routes}) == 3                 # a new way each time
+    cell = dataclasses.replace(kr210, collision={**kr210.collision, "fixtures": [ball(q_end, 9)]})
+    with pytest.raises(PlanningError, match=r"link 1 -> 2: no clear linking move.*head / ball 9"):
+        plan_link(cell, q_end, q_start, scene_for(cell), "1 -> 2")
 
 
 def test_a_failing_course_is_named_and_nothing_is_written(tmp_path, three):

@@ -13,7 +13,9 @@ positioner angle nearest the course's whose pose is clear. For the transfer
 the straight move is tried first, then two moves: the positioner first (the
 part turns under the lifted head), then the robot; or the robot first; then
 two moves through the midpoint with the wrist straightened and the arm
-raised (6-axis robots). When all collide at the cell's ``approach_mm``, the head is lifted 3 and then 6
+raised (6-axis robots), then through midpoints moved by random offsets of
+growing spread (fixed seed: the same input gives the same link). When all
+collide at the cell's ``approach_mm``, the head is lifted 3 and then 6
 times as far. The first clear sequence is taken.
 """
 
@@ -85,12 +87,13 @@ def plan_link(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, scene: Scene |
         sequences = [(q_end, retract, approach, q_start), (q_end, retract, turned, approach, q_start),
                      (q_end, retract, moved, approach, q_start)]
         sequences += [(q_end, retract, via, approach, q_start) for via in _vias(cell, retract, approach)]
+        failures = []
         for corners in sequences:
             try:
                 return _moves(cell, corners, scene, label)
             except _Collides as exc:
-                failure = exc
-        problems.append(f"lifted {lift * 1000:.0f} mm: {failure}")
+                failures.append(str(exc))
+        problems.append(f"lifted {lift * 1000:.0f} mm: {failures[0]} ({len(failures)} ways tried)")
     raise PlanningError(f"link {label}: no clear linking move; " + "; ".join(problems)
                         + "; move the fixture or change the course order")
 
@@ -101,49 +104,62 @@ class _Collides(Exception):
 
 _VIA_A2_DEG = (0.0, -15.0, -30.0)     # the arm raised (KUKA/ABB A2 towards the back)
 _VIA_A5_SCALE = (0.5, 0.0)           # the wrist straightened: the head in line with the forearm
+_VIA_SPREAD = (0.1, 0.2, 0.35)       # random vias: offsets as fractions of each robot axis's range
+_VIA_SAMPLES = 24                    # per spread
+_VIA_SEED = 20170101                 # fixed: the same input gives the same link
 
 
 def _vias(cell: Cell, a: np.ndarray, b: np.ndarray) -> list[np.ndarray]:
-    """Intermediate configurations for a transfer from a to b that keeps colliding: the midpoint with the
-    wrist straightened (A5 halved, then zero) and the arm raised (A2 0, 15, 30 deg back), inside the limits;
-    for 6-axis robots."""
-    if cell.robot_dof != 6:
-        return []
+    """Intermediate configurations for a transfer from a to b that keeps colliding, in the order tried: the
+    midpoint with the wrist straightened (A5 halved, then zero) and the arm raised (A2 0, 15, 30 deg back)
+    (6-axis robots), then the midpoint moved by random offsets of growing spread (a fixed seed), each inside
+    the limits."""
     lim = cell.limit_arrays()
     mid = (a + b) / 2
     out = []
-    for d_a2 in _VIA_A2_DEG:
-        for scale in _VIA_A5_SCALE:
+    if cell.robot_dof == 6:
+        for d_a2 in _VIA_A2_DEG:
+            for scale in _VIA_A5_SCALE:
+                via = mid.copy()
+                via[1] += np.radians(d_a2)
+                via[4] *= scale
+                out.append(np.clip(via, lim["min"], lim["max"]))
+    rng = np.random.default_rng(_VIA_SEED)
+    span = (lim["max"] - lim["min"])[:-1]
+    for spread in _VIA_SPREAD:
+        for offset in rng.uniform(-1.0, 1.0, (_VIA_SAMPLES, cell.robot_dof)):
             via = mid.copy()
-            via[1] += np.radians(d_a2)
-            via[4] *= scale
+            via[:-1] += spread * span * offset
             out.append(np.clip(via, lim["min"], lim["max"]))
     return out
 
 
 def _moves(cell: Cell, corners: tuple[np.ndarray, ...], scene: Scene | None, label: str) -> Link:
-    """The three straight moves through the corners, timed and checked; _Collides when one is not clear."""
+    """The straight moves through the corners, checked for collisions first (cheaper), then timed and checked
+    against the limits; _Collides when one is not clear."""
     free = dataclasses.replace(cell, layup_speed=None)
-    moves = []
-    best, pair = None, ""
     names = ("retract", "transfer", "approach") if len(corners) == 4 else ("retract", "transfer", "transfer_2",
                                                                              "approach")
-    for name, a, b in zip(names, corners[:-1], corners[1:]):
-        if np.max(np.abs(b - a)) < 1e-9:
-            continue
-        traj = straight_move(cell, a, b)
-        result = check_trajectory(traj, free, None, collision=False)
-        if not result.ok:
-            raise PlanningError(f"link {label}, {name}: " + "; ".join(result.violations))
-        if scene is not None:
+    legs = [(name, a, b) for name, a, b in zip(names, corners[:-1], corners[1:]) if np.max(np.abs(b - a)) >= 1e-9]
+    best, pair = None, ""
+    if scene is not None:
+        for name, a, b in legs:
             samples = np.vstack([a, scene.edge_samples(a, b), b])
-            distance, pairs = scene.distances(samples)
+            distance, pairs = scene.distances(samples, cutoff=scene.clearance)
             worst = int(np.argmin(distance))
             if distance[worst] < scene.clearance:
                 raise _Collides(f"the {name} move collides: {pairs[worst]} {gap_text(distance[worst])}, below the "
                                 f"clearance {scene.clearance * 1000:g} mm, at "
                                 f"{np.degrees(samples[worst]).round(2).tolist()} deg")
-            if best is None or distance[worst] < best:
-                best, pair = float(distance[worst]), pairs[worst]
+        samples = np.vstack([np.vstack([a, scene.edge_samples(a, b), b]) for _, a, b in legs])
+        distance, pairs = scene.distances(samples)                  # exact, for the report
+        worst = int(np.argmin(distance))
+        best, pair = float(distance[worst]), pairs[worst]
+    moves = []
+    for name, a, b in legs:
+        traj = straight_move(cell, a, b)
+        result = check_trajectory(traj, free, None, collision=False)
+        if not result.ok:
+            raise PlanningError(f"link {label}, {name}: " + "; ".join(result.violations))
         moves.append((name, traj))
     return Link(tuple(moves), best, pair)
