@@ -109,7 +109,7 @@ def plan_ply(cell: Cell, ply: Ply, options: PlanOptions = PlanOptions(), jobs: i
         "linking_time_s": round(linking, 6),
         "per_course": [dict(index=c.index + 1, name=c.name,
                             **{k: v for k, v in c.figures.items() if k != "plan_s"}) for c in courses],
-        "links": [{"from": k + 1, "to": k + 2, "time_s": round(link.duration, 6),
+        "links": [{"from": k + 1, "to": k + 2, "time_s": round(link.duration, 6), "lift_mm": round(link.lift * 1000, 3),
                    "moves": {name: round(traj.duration, 6) for name, traj in link.moves},
                    "clearance_min_mm": None if link.clearance_min is None else round(link.clearance_min * 1000, 3),
                    "pair": link.pair} for k, link in enumerate(links)],

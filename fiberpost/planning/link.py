@@ -9,14 +9,16 @@ acceleration limits (TOPP-RA and the knot fit of :mod:`.timing`; the lay-up
 speed does not apply off the part). Each move is checked for collisions on
 samples spaced by :meth:`~fiberpost.collision.Scene.edge_samples` and against
 every joint limit before it is returned. The lifted points take the
-positioner angle nearest the course's whose pose is clear. For the transfer
+positioner angle nearest the course's whose pose is clear (and when none is,
+the tool tilted by up to 30 degrees). For the transfer
 the straight move is tried first, then two moves: the positioner first (the
 part turns under the lifted head), then the robot; or the robot first; then
 two moves through the midpoint with the wrist straightened and the arm
 raised (6-axis robots), then through midpoints moved by random offsets of
 growing spread (fixed seed: the same input gives the same link). When all
-collide at the cell's ``approach_mm``, the head is lifted 3 and then 6
-times as far. The first clear sequence is taken.
+collide at the cell's ``approach_mm``, the head is lifted half and a quarter
+as far (a wrist folded towards the forearm may only lift a little), then 3
+and 6 times as far. The first clear sequence is taken.
 """
 
 from __future__ import annotations
@@ -30,11 +32,12 @@ from ..cell import Cell
 from ..check import check_trajectory
 from ..collision import Scene, gap_text
 from ..errors import PlanningError
+from ..geometry import rot_x, rot_y
 from ..trajectory import Trajectory
 from .timing import fit_knots, time_optimal
 
 LINK_KNOTS = 9           # knots along each straight move (collinear: the spline stays on the line)
-LIFTS = (1.0, 3.0, 6.0)  # retract heights tried, in multiples of approach_mm, lowest first
+LIFTS = (1.0, 0.5, 0.25, 3.0, 6.0)  # retract heights tried, in multiples of approach_mm, in this order
 
 
 @dataclass(frozen=True, eq=False)
@@ -45,6 +48,7 @@ class Link:
     moves: tuple[tuple[str, Trajectory], ...]
     clearance_min: float | None
     pair: str
+    lift: float = 0.0       # m along tool -Z at both ends
 
     @property
     def duration(self) -> float:
@@ -75,8 +79,8 @@ def plan_link(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, scene: Scene |
     for factor in LIFTS:
         lift = factor * cell.approach
         try:
-            retract = lifted_point(cell, q_end, posture_of(cell, q_end), lift, accept)
-            approach = lifted_point(cell, q_start, posture_of(cell, q_start), lift, accept)
+            retract = lifted_point(cell, q_end, posture_of(cell, q_end), lift, accept, _TILTS)
+            approach = lifted_point(cell, q_start, posture_of(cell, q_start), lift, accept, _TILTS)
         except PostError as exc:
             problems.append(str(exc))
             continue
@@ -90,7 +94,7 @@ def plan_link(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, scene: Scene |
         failures = []
         for corners in sequences:
             try:
-                return _moves(cell, corners, scene, label)
+                return dataclasses.replace(_moves(cell, corners, scene, label), lift=lift)
             except _Collides as exc:
                 failures.append(str(exc))
         problems.append(f"lifted {lift * 1000:.0f} mm: {failures[0]} ({len(failures)} ways tried)")
@@ -102,6 +106,8 @@ class _Collides(Exception):
     pass
 
 
+_TILTS = tuple(axis(np.radians(sign * deg)) for deg in (10.0, 20.0, 30.0) for axis in (rot_x, rot_y)
+               for sign in (1, -1))   # off the straight lift, when no straight lifted pose is clear
 _VIA_A2_DEG = (0.0, -15.0, -30.0)     # the arm raised (KUKA/ABB A2 towards the back)
 _VIA_A5_SCALE = (0.5, 0.0)           # the wrist straightened: the head in line with the forearm
 _VIA_SPREAD = (0.1, 0.2, 0.35)       # random vias: offsets as fractions of each robot axis's range

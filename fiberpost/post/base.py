@@ -88,27 +88,38 @@ _Q_P_SEARCH = np.radians(np.concatenate([[0.0], np.repeat(np.arange(1, 31), 2) *
 
 
 def lifted_point(cell: Cell, q: np.ndarray, posture: int, distance: float | None = None,
-                 accept=None) -> np.ndarray:
+                 accept=None, tilts: tuple[np.ndarray, ...] = ()) -> np.ndarray:
     """The point ``approach_mm`` (or ``distance``, m) along tool -Z from the course end q, same posture and
     turns; ``accept`` (axis values (N, axes) -> bool (N,)) may refuse candidates (a collision filter).
 
     The positioner stays where it is when the lifted pose can be reached so;
     otherwise the nearest q_p within 30 degrees (1-degree steps) that reaches it.
+    ``tilts`` (3x3 rotations in the tool frame) are tried after the untilted
+    tool, in order, when no untilted pose is reachable and accepted.
     """
     lift = cell.approach if distance is None else distance
     frame = reached_frames(cell, q[None])
     frame[:, :3, 3] += lift * frame[:, :3, 2]
     q_p = q[-1] + _Q_P_SEARCH
+    frames = []
+    for tilt in (np.eye(3), *tilts):
+        tilted = frame.copy()
+        tilted[:, :3, :3] = frame[:, :3, :3] @ tilt
+        frames.append(np.repeat(tilted, len(q_p), axis=0))
+    frames = np.concatenate(frames)
+    q_p = np.tile(q_p, 1 + len(tilts))
     # The task frame is fixed to the part: turning the positioner turns it with the part.
-    frames = np.repeat(frame, len(q_p), axis=0)
     sol = solve_path(cell, frames, q_p, posture, np.repeat(q[None, :-1], len(q_p), axis=0), singularity_margin=0.0)
     ok = np.flatnonzero(sol.ok)
+    where = f"(posture {posture}, q_p within 30 degrees{', tool tilted' if tilts else ''})"
     if accept is not None and ok.size:
         ok = ok[accept(sol.q[ok])]
+        if ok.size == 0:
+            raise PostError(f"no approach or retract point {lift * 1000:.1f} mm along tool -Z from "
+                            f"{np.degrees(q).round(3).tolist()} is clear of collisions {where}")
     if ok.size == 0:
         raise PostError(f"no approach or retract point {lift * 1000:.1f} mm along tool -Z from "
-                        f"{np.degrees(q).round(3).tolist()} inside the limits (posture {posture}, q_p within "
-                        "30 degrees)")
+                        f"{np.degrees(q).round(3).tolist()} inside the limits {where}")
     return sol.q[ok[0]]
 
 
