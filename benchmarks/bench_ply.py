@@ -35,7 +35,7 @@ def main(count: int) -> None:
         runs[jobs] = plan_courses(cell, tasks, PlanOptions(), jobs=jobs)
         wall = time.perf_counter() - t0
         failed = sum(r.error is not None for r in runs[jobs])
-        print(f"{count} courses on {jobs} core(s): {wall:.1f} s, {wall / count:.2f} s per course "
+        print(f"{count} courses, jobs={jobs}: {wall:.1f} s, {wall / count:.2f} s per course "
               f"({failed} failed)", flush=True)
     same = all(a.error == b.error and (a.trajectory is None or a.trajectory.q.tobytes() == b.trajectory.q.tobytes())
                for a, b in zip(runs[1], runs[2]))
