@@ -158,10 +158,9 @@ def _plan_links(cell: Cell, courses: list[CourseResult], scene, jobs: int | None
     return tuple(found)
 
 
-def ply_files(cell: Cell, result: PlyPlan, target: str | None = None, post_options=None
-              ) -> dict[str, dict[str, str | bytes]]:
-    """Folder -> {file: content} of the ply: courses/, links/, the program folder and summary.json; the CAN
-    stream is built and checked too (written by :func:`write_ply`)."""
+def ply_files(cell: Cell, result: PlyPlan) -> dict[str, dict[str, str | bytes]]:
+    """Folder -> {file: content} of the ply's trajectories: courses/ and links/ (the program and the CAN
+    stream come from :func:`fiberpost.post.post_ply` and :func:`ply_stream`)."""
     width = len(str(len(result.courses)))
     files: dict[str, dict[str, str | bytes]] = {"courses": {}, "links": {}}
     for c in result.courses:

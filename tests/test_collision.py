@@ -377,7 +377,7 @@ def test_urdf_mesh_collision_elements(tmp_path, cell_copy, kr210):
     corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float) * box / 2
     faces = [(0, 1, 3), (0, 3, 2), (4, 6, 7), (4, 7, 5), (0, 4, 5), (0, 5, 1), (2, 3, 7), (2, 7, 6),
              (0, 2, 6), (0, 6, 4), (1, 5, 7), (1, 7, 3)]
-    lines = ["solid box"] + [f"facet normal 0 0 0\nouter loop\n" + "\n".join(
+    lines = ["solid box"] + ["facet normal 0 0 0\nouter loop\n" + "\n".join(
         f"vertex {x} {y} {z}" for x, y, z in corners[list(f)]) + "\nendloop\nendfacet" for f in faces]
     (tmp_path / "wrist.stl").write_text("\n".join(lines + ["endsolid box"]) + "\n")
     (tmp_path / "robot.urdf").write_text(urdf.replace(

@@ -12,7 +12,6 @@ from cli_helper import fiberpost
 from fiberpost.errors import TaskError
 from fiberpost.plies import course_csv, turned_courses, write_ply_folder
 from fiberpost.ply import read_ply
-from fiberpost.task import Task
 
 
 @pytest.fixture(scope="module")
@@ -66,7 +65,7 @@ def test_ply_file_errors_name_the_line(tmp_path, three, edit, message):
         read_ply(tmp_path / "bad.csv")
 
 
-def test_ply_end_to_end(planned, kr210):
+def test_ply_end_to_end(planned, three, kr210):
     out, run = planned
     summary = json.loads((out / "summary.json").read_text())
     assert summary["courses"] == 3 and len(summary["links"]) == 2 and summary["collision_checked"]
@@ -81,7 +80,7 @@ def test_ply_end_to_end(planned, kr210):
     # Every file checks on its own: courses against the limits, links as linking moves.
     for csv in sorted((out / "courses").glob("*.csv")):
         check = fiberpost("check", str(csv), "--cell", "kr210-mandrel", "--task",
-                          str(Path(read_ply_path(planned)) / (csv.stem.split("_", 1)[1] + ".csv")))
+                          str(three / (csv.stem.split("_", 1)[1] + ".csv")))
         assert check.returncode == 0, check.stderr
     links = sorted((out / "links").glob("*.csv"))
     assert len(links) == sum(len(link["moves"]) for link in summary["links"]) >= 6
@@ -90,11 +89,6 @@ def test_ply_end_to_end(planned, kr210):
         assert check.returncode == 0, check.stderr
     can = fiberpost("can-check", str(out / "can" / "ply.log"), "--cell", "kr210-mandrel")
     assert can.returncode == 0, can.stderr
-
-
-def read_ply_path(planned):
-    return planned[0].parent.parent / [p for p in planned[0].parent.parent.iterdir() if p.name.startswith("ply")][0] \
-        / "three"
 
 
 def test_ply_program_reads_back_as_the_timeline(planned, kr210):
