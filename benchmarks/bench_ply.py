@@ -1,6 +1,6 @@
 """A ply of 200 courses of 100 frames on the mandrel: wall time on 1 and 2 cores, and the per-course cost.
 
-    python benchmarks/bench_ply.py [COURSES]
+    python benchmarks/bench_ply.py [COURSES [JOBS,...]]      (default: 200 courses, jobs 1,2)
 
 The courses are the bundled helix turned about the mandrel axis, 1.8 degrees
 apart (fiberpost.plies.turned_courses). Timed through the API (the CLI adds
@@ -26,21 +26,22 @@ from fiberpost.resources import cells_dir
 from fiberpost.task import read_task
 
 
-def main(count: int) -> None:
+def main(count: int, job_counts: tuple[int, ...] = (1, 2)) -> None:
     cell = load_cell(cells_dir() / "kr210-mandrel.toml")
     tasks = turned_courses(read_task(cell.default_task), count, 360.0 / count)
     runs = {}
-    for jobs in (1, 2):
+    for jobs in job_counts:
         t0 = time.perf_counter()
         runs[jobs] = plan_courses(cell, tasks, PlanOptions(), jobs=jobs)
         wall = time.perf_counter() - t0
         failed = sum(r.error is not None for r in runs[jobs])
         print(f"{count} courses, jobs={jobs}: {wall:.1f} s, {wall / count:.2f} s per course "
               f"({failed} failed)", flush=True)
+    first, last = runs[job_counts[0]], runs[job_counts[-1]]
     same = all(a.error == b.error and (a.trajectory is None or a.trajectory.q.tobytes() == b.trajectory.q.tobytes())
-               for a, b in zip(runs[1], runs[2]))
-    print(f"identical results on 1 and 2 cores: {same}")
-    courses = [r for r in runs[2] if r.trajectory is not None]
+               for a, b in zip(first, last))
+    print(f"identical results for jobs {', '.join(map(str, job_counts))}: {same}")
+    courses = [r for r in last if r.trajectory is not None]
     lay_up = sum(r.trajectory.duration for r in courses)
     scene = scene_for(cell)
     t0 = time.perf_counter()
@@ -59,4 +60,5 @@ def main(count: int) -> None:
 
 
 if __name__ == "__main__":
-    main(int(sys.argv[1]) if len(sys.argv) > 1 else 200)
+    main(int(sys.argv[1]) if len(sys.argv) > 1 else 200,
+         tuple(int(j) for j in sys.argv[2].split(",")) if len(sys.argv) > 2 else (1, 2))

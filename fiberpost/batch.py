@@ -20,6 +20,7 @@ from typing import Any, Callable
 
 from .cell import Cell
 from .errors import FiberpostError
+from .parallel import may_fork
 from .planning.planner import PlanOptions, plan
 from .task import Task
 from .trajectory import Trajectory
@@ -99,7 +100,7 @@ def plan_courses(cell: Cell, tasks: list[Task], options: PlanOptions = PlanOptio
         jobs = jobs or os.cpu_count() or 1
         if jobs < 1:
             raise FiberpostError(f"--jobs {jobs}: at least one worker is needed")
-        if jobs == 1 or total < 2 or "fork" not in multiprocessing.get_all_start_methods():
+        if jobs == 1 or total < 2 or not may_fork():
             for index, task in enumerate(tasks):
                 finished(plan_one(cell, task, options, index))
         else:

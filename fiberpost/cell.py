@@ -233,7 +233,7 @@ class _Reader:
         path and metres per file unit."""
         path = self.path_to(self.get(table, tname, "mesh"), self.name(tname, "mesh"))
         units = table.get("mesh_units", "mm")
-        if units not in MESH_UNITS:
+        if not isinstance(units, str) or units not in MESH_UNITS:
             raise self.fail(self.name(tname, "mesh_units"), f"unknown unit {units!r} (known: mm, m)")
         return path, MESH_UNITS[units]
 
@@ -428,7 +428,7 @@ def _parse_collision(r: _Reader) -> dict[str, Any]:
         if not isinstance(fixture, dict):
             raise r.fail(f"[{key}]", "must be a table")
         shape = fixture.get("shape", "box")
-        sizes = _FIXTURE_SIZES.get(shape)
+        sizes = _FIXTURE_SIZES.get(shape) if isinstance(shape, str) else None
         if sizes is None:
             raise r.fail(f"[{key}] shape", f"unknown shape {shape!r} (known: {', '.join(_FIXTURE_SIZES)})")
         r.known_keys(fixture, key, {"name", "frame", "xyz", "abc", "shape", *sizes})

@@ -16,6 +16,7 @@ their merged links.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
@@ -118,7 +119,13 @@ def _urdf_bodies(cell: Cell) -> list[Body]:
                 if "://" in filename:
                     raise CellError(f"{where}: mesh {filename!r}: only paths relative to the URDF are supported "
                                     "(no package:// or file:// URLs)")
-                scale = np.array([float(v) for v in shape.get("scale", "1 1 1").split()])
+                try:
+                    scale = np.array([float(v) for v in shape.get("scale", "1 1 1").split()])
+                except ValueError:
+                    scale = np.zeros(0)
+                if scale.shape != (3,) or not np.all(np.isfinite(scale)) or np.any(scale <= 0):
+                    raise CellError(f"{where}: mesh {filename!r}: scale must be three positive numbers, got "
+                                    f"{shape.get('scale')!r}")
                 size = {"triangles": read_stl(Path(cell.urdf).parent / filename, scale).triangles}
             else:
                 raise CellError(f"{where}: collision geometry <{shape.tag}> is not supported (cylinder, sphere, box, "
@@ -180,6 +187,17 @@ class Scene:
     @property
     def bodies(self) -> tuple[Body, ...]:
         return self.robot + self.obstacles
+
+    def off_the_part(self) -> "Scene":
+        """The scene for motions away from the course (the transfers between courses): the compaction
+        roller is checked against the part too, since it only touches it while laying."""
+        names = [b.name for b in self.bodies]
+        if "roller" not in names or "part" not in names:
+            return self
+        pair = (names.index("roller"), names.index("part"))
+        if any(tuple(p) == pair for p in self.pairs):
+            return self
+        return dataclasses.replace(self, pairs=np.vstack([self.pairs, np.array([pair], dtype=np.int64)]))
 
     def pair_names(self) -> list[str]:
         bodies = self.bodies
@@ -270,9 +288,11 @@ class Scene:
         (the joint origins' distances down the chain, plus the farthest
         bounding sphere beyond; for E1 the workpiece bodies' distance from
         the positioner axis), so a point moves at most sum_j R_j |dq_j|.
-        With every sample at least the clearance c apart and a step of
-        s <= c, two bodies are at least c - s / 2 >= c / 2 apart anywhere on
-        the motion: they never touch.
+        With every sample at least the clearance c apart and a step s, two
+        bodies are at least c - s / 2 apart anywhere on the motion: for
+        c >= 2 mm, s = c and they are at least c / 2 apart (never touching);
+        below 2 mm the step stays 2 mm (so a clearance under 1 mm does not
+        guarantee that they never touch between samples).
         """
         step = max(self.clearance, EDGE_STEP_MIN)
         travel = float(np.sum(self.motion_radius * np.abs(np.asarray(q_to) - np.asarray(q_from))))

@@ -65,16 +65,21 @@ def diagnose(cell: Cell, task: Task, step: float | None = None, singularity_marg
         })
     failing = [f["index"] for f in frames if f["q_p_admissible_deg"] is None]
     path_k = None
+    search_problem = None
     if not failing:
+        from .errors import PlanningError
         from .planning.planner import _search_clear
 
-        best = _search_clear(cell, graph, collision)[0].best
-        path_k = None if best is None else best.k
+        try:
+            best = _search_clear(cell, graph, collision)[0].best
+            path_k = None if best is None else best.k
+        except PlanningError as exc:           # the collision-free search gave up: say so, report the rest
+            search_problem = str(exc)
     summary = {"cell": cell.name, "task": task.name, "frames": len(task), "q_p_samples": len(graph.q_p),
                "frames_without_admissible_node": failing,
                "postures_feasible": [graph.posture_names[p] for p in range(graph.postures)
                                      if np.all(np.any(graph.cause[:, :, p] == ADMISSIBLE, axis=1))],
-               "plannable": bool(path_k is not None)}
+               "plannable": bool(path_k is not None), "search_problem": search_problem}
     return Diagnosis(graph, frames, path_k, summary)
 
 

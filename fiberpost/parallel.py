@@ -23,7 +23,13 @@ def set_serial(serial: bool) -> None:
 
 
 def _can_fork() -> bool:
-    return not _serial and (os.cpu_count() or 1) > 1 and "fork" in multiprocessing.get_all_start_methods()
+    return not _serial and (os.cpu_count() or 1) > 1 and may_fork()
+
+
+def may_fork() -> bool:
+    """Whether this process may start worker processes: fork is available and this is not a daemon (a pool
+    or Dask worker, which may have no children)."""
+    return "fork" in multiprocessing.get_all_start_methods() and not multiprocessing.current_process().daemon
 
 
 class Beside(Generic[T]):

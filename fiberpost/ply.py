@@ -10,6 +10,7 @@ the feed and cut outputs only at the ends of the course.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -17,6 +18,7 @@ from .task import APT_SUFFIXES, Task, TaskError, csv_rows, read_task, task_from_
 
 COURSE_SUFFIXES = (".csv", *APT_SUFFIXES)
 EVENTS = ("feed", "cut")
+_COURSE_NAME = re.compile(r"^[A-Za-z0-9_.-]+$")   # becomes part of file names
 
 
 @dataclass(frozen=True, eq=False)
@@ -69,6 +71,9 @@ def _courses_from_csv(path: Path) -> tuple[Task, ...]:
         course = fields[c]
         if not course:
             raise TaskError(f"{path}:{lineno}: the course column is empty")
+        if not _COURSE_NAME.match(course):
+            raise TaskError(f"{path}:{lineno}: course name {course!r}: use letters, digits, '_', '.' and '-' "
+                            "(it names the course's files)")
         if course != last and course in blocks:
             raise TaskError(f"{path}:{lineno}: course {course!r} continues after another course; a course's "
                             "rows must be consecutive")

@@ -16,6 +16,7 @@ from .cell import Cell
 from .collision import scene_for
 from .errors import FiberpostError, PlanningError
 from .output import write_files
+from .parallel import may_fork
 from .planning.link import Link, plan_link
 from .planning.planner import PlanOptions
 from .ply import Ply
@@ -144,7 +145,7 @@ def _plan_links(cell: Cell, courses: list[CourseResult], scene, jobs: int | None
     jobs = jobs or os.cpu_count() or 1
     _LINKS = (cell, courses, scene)
     try:
-        if jobs > 1 and count > 1 and "fork" in multiprocessing.get_all_start_methods():
+        if jobs > 1 and count > 1 and may_fork():
             with multiprocessing.get_context("fork").Pool(min(jobs, count)) as pool:
                 found = pool.map(_link, range(count))
         else:
@@ -189,14 +190,24 @@ def ply_stream(cell: Cell, result: PlyPlan):
 
 
 def write_ply(out: Path, files: dict[str, dict[str, str | bytes]], summary: dict[str, Any], stream) -> list[Path]:
+    """Write the ply's folders, its CAN stream and summary.json (last) under ``out``; files of an earlier,
+    larger ply in those folders are removed."""
     from .canbus.files import write_stream
 
     written: list[Path] = []
     for folder, content in files.items():
         written += write_files(out / folder, content)
+        # A ply planned before into the same folder may have had more courses, links or program parts.
+        for old in sorted((out / folder).glob("*")):
+            if old.is_file() and old.name not in content and old.suffix.lower() in _OWNED:
+                old.unlink()
     if stream is not None:
         write_stream(out / "can" / "ply.log", stream)
         written.append(out / "can" / "ply.log")
     public = {k: v for k, v in summary.items() if not k.startswith("_")}
     written += write_files(out, {"summary.json": json.dumps(public, indent=2) + "\n"})
     return written
+
+
+_OWNED = (".csv", ".src", ".dat", ".mod")
+"""Suffixes of the files write_ply writes into its folders: others there are left alone."""

@@ -396,3 +396,19 @@ def test_urdf_mesh_collision_elements(tmp_path, cell_copy, kr210):
     d_mesh = fcl.distance(mesh_obj, part, fcl.DistanceRequest(), fcl.DistanceResult())
     d_box = fcl.distance(box_obj, part, fcl.DistanceRequest(), fcl.DistanceResult())
     assert d_mesh == pytest.approx(d_box, abs=1e-5) and d_mesh > 0.1
+
+
+def test_malformed_collision_input_names_the_key(tmp_path, cell_copy, kr210):
+    from fiberpost.errors import CellError
+
+    shape = cell_copy("kr210-mandrel", {LAST_COLLISION_LINE: LAST_COLLISION_LINE + '[[collision.fixtures]]\n'
+                                        'shape = ["box"]\nsize = [1, 1, 1]\n'})
+    with pytest.raises(CellError, match=r"\[collision.fixtures\[0\]\] shape: unknown shape \['box'\]"):
+        load_cell(shape)
+    urdf = Path(kr210.urdf).read_text().replace('<geometry><sphere radius="0.13"/></geometry>',
+                                                '<geometry><mesh filename="w.stl" scale="0.001 x"/></geometry>')
+    (tmp_path / "robot.urdf").write_text(urdf)
+    bundled = f'urdf = "{Path(kr210.urdf).parent.as_posix()}/{Path(kr210.urdf).name}"'
+    cell = load_cell(cell_copy("kr210-mandrel", {bundled: f'urdf = "{(tmp_path / "robot.urdf").as_posix()}"'}))
+    with pytest.raises(CellError, match=r"link link_5: mesh 'w.stl': scale must be three positive numbers"):
+        scene_for(cell)

@@ -52,6 +52,7 @@ def test_read_ply_folder_and_course_column(tmp_path, three):
     (lambda rows: rows[:2] + [rows[2].replace(",,", ",glue,", 1)] + rows[3:], "unknown event 'glue'"),
     (lambda rows: rows + [rows[1]], "continues after another course"),
     (lambda rows: [rows[0].replace("course,", "lane,")] + rows[1:], "needs a 'course' column"),
+    (lambda rows: rows[:1] + [rows[1].replace("helix45_001", "a/b", 1)] + rows[2:], r"bad.csv:2: course name 'a/b'"),
     (lambda rows: rows[:3] + [",".join(rows[3].split(",")[:2] + ["nan"] + rows[3].split(",")[3:])] + rows[4:],
      r"bad.csv:4: column 'x'"),
 ])
@@ -184,3 +185,31 @@ def test_a_failing_course_is_named_and_nothing_is_written(tmp_path, three):
     run = fiberpost("ply", "kr210-mandrel", str(folder), "-o", str(tmp_path / "out"), "--quiet", "--jobs", "2")
     assert run.returncode == 1 and "1 of 3 courses" in run.stderr and "course 2 (helix45_002)" in run.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_links_check_the_roller_off_the_part_and_need_a_lift(planned, kr210):
+    import dataclasses
+
+    from fiberpost.collision import scene_for
+    from fiberpost.errors import PlanningError
+    from fiberpost.planning.link import plan_link
+    from fiberpost.trajectory import read_trajectory_csv
+
+    scene = scene_for(kr210)
+    assert "roller / part" not in scene.pair_names() and "roller / part" in scene.off_the_part().pair_names()
+    out, _ = planned
+    courses = [read_trajectory_csv(p, kr210.axes) for p in sorted((out / "courses").glob("*.csv"))]
+    flat = dataclasses.replace(kr210, approach=0.0)
+    with pytest.raises(PlanningError, match=r"approach_mm is 0; linking courses needs the head lifted"):
+        plan_link(flat, courses[0].q[-1], courses[1].q[0], scene, "1 -> 2")
+
+
+def test_write_ply_removes_what_an_earlier_larger_ply_left(tmp_path):
+    from fiberpost.plyjob import write_ply
+
+    (tmp_path / "courses").mkdir()
+    (tmp_path / "courses" / "3_old.csv").write_text("stale")
+    (tmp_path / "courses" / "notes.txt").write_text("the user's")
+    write_ply(tmp_path, {"courses": {"1_a.csv": "a", "2_b.csv": "b"}}, {"ply": "p", "_timing": {}}, None)
+    assert sorted(p.name for p in (tmp_path / "courses").iterdir()) == ["1_a.csv", "2_b.csv", "notes.txt"]
+    assert json.loads((tmp_path / "summary.json").read_text()) == {"ply": "p"}

@@ -70,7 +70,12 @@ def plan_link(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, scene: Scene |
     points cannot be reached."""
     from ..post.base import PostError, lifted_point, posture_of
 
+    if cell.approach <= 0:
+        raise PlanningError(f"link {label}: the cell's [process] approach_mm is {cell.approach * 1000:g}; linking "
+                            "courses needs the head lifted off the part (approach_mm > 0)")
     problems = []
+    contact = scene
+    scene = None if scene is None else scene.off_the_part()
 
     def clear(q: np.ndarray) -> np.ndarray:
         return scene.distances(q, cutoff=scene.clearance)[0] >= scene.clearance
@@ -94,7 +99,7 @@ def plan_link(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, scene: Scene |
         failures = []
         for corners in sequences:
             try:
-                return dataclasses.replace(_moves(cell, corners, scene, label), lift=lift)
+                return dataclasses.replace(_moves(cell, corners, scene, contact, label), lift=lift)
             except _Collides as exc:
                 failures.append(str(exc))
         problems.append(f"lifted {lift * 1000:.0f} mm: {failures[0]} ({len(failures)} ways tried)")
@@ -140,9 +145,12 @@ def _vias(cell: Cell, a: np.ndarray, b: np.ndarray) -> list[np.ndarray]:
     return out
 
 
-def _moves(cell: Cell, corners: tuple[np.ndarray, ...], scene: Scene | None, label: str) -> Link:
+def _moves(cell: Cell, corners: tuple[np.ndarray, ...], scene: Scene | None, contact: Scene | None,
+           label: str) -> Link:
     """The straight moves through the corners, checked for collisions first (cheaper), then timed and checked
-    against the limits; _Collides when one is not clear."""
+    against the limits; _Collides when one is not clear. The retract and approach start and end with the
+    roller on the part: they are checked with ``contact`` (the roller's contact allowed), the transfers with
+    ``scene`` (the roller checked against the part too)."""
     free = dataclasses.replace(cell, layup_speed=None)
     names = ("retract", "transfer", "approach") if len(corners) == 4 else ("retract", "transfer", "transfer_2",
                                                                              "approach")
@@ -150,17 +158,16 @@ def _moves(cell: Cell, corners: tuple[np.ndarray, ...], scene: Scene | None, lab
     best, pair = None, ""
     if scene is not None:
         for name, a, b in legs:
-            samples = np.vstack([a, scene.edge_samples(a, b), b])
-            distance, pairs = scene.distances(samples, cutoff=scene.clearance)
+            which = contact if name in ("retract", "approach") else scene
+            samples = np.vstack([a, which.edge_samples(a, b), b])
+            distance, pairs = which.distances(samples)
             worst = int(np.argmin(distance))
-            if distance[worst] < scene.clearance:
+            if distance[worst] < which.clearance:
                 raise _Collides(f"the {name} move collides: {pairs[worst]} {gap_text(distance[worst])}, below the "
-                                f"clearance {scene.clearance * 1000:g} mm, at "
+                                f"clearance {which.clearance * 1000:g} mm, at "
                                 f"{np.degrees(samples[worst]).round(2).tolist()} deg")
-        samples = np.vstack([np.vstack([a, scene.edge_samples(a, b), b]) for _, a, b in legs])
-        distance, pairs = scene.distances(samples)                  # exact, for the report
-        worst = int(np.argmin(distance))
-        best, pair = float(distance[worst]), pairs[worst]
+            if best is None or distance[worst] < best:
+                best, pair = float(distance[worst]), pairs[worst]
     moves = []
     for name, a, b in legs:
         traj = straight_move(cell, a, b)
