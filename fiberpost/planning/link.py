@@ -157,15 +157,26 @@ def _moves(cell: Cell, corners: tuple[np.ndarray, ...], scene: Scene | None, con
     legs = [(name, a, b) for name, a, b in zip(names, corners[:-1], corners[1:]) if np.max(np.abs(b - a)) >= 1e-9]
     best, pair = None, ""
     if scene is not None:
+        checked = []     # (scene, every sample) of each clear move
         for name, a, b in legs:
             which = contact if name in ("retract", "approach") else scene
             samples = np.vstack([a, which.edge_samples(a, b), b])
-            distance, pairs = which.distances(samples)
+            # Every 8th sample first: a colliding move is usually caught there, at an eighth of the cost.
+            coarse = np.unique(np.append(np.arange(0, len(samples), 8), len(samples) - 1))
+            distance, pairs = which.distances(samples[coarse], cutoff=which.clearance)
+            if distance.min() >= which.clearance:
+                distance, pairs = which.distances(samples, cutoff=which.clearance)
+            else:
+                samples = samples[coarse]
             worst = int(np.argmin(distance))
             if distance[worst] < which.clearance:
                 raise _Collides(f"the {name} move collides: {pairs[worst]} {gap_text(distance[worst])}, below the "
                                 f"clearance {which.clearance * 1000:g} mm, at "
                                 f"{np.degrees(samples[worst]).round(2).tolist()} deg")
+            checked.append((which, samples))
+        for which, samples in checked:                      # all clear: the exact closest pair, for the report
+            distance, pairs = which.distances(samples)
+            worst = int(np.argmin(distance))
             if best is None or distance[worst] < best:
                 best, pair = float(distance[worst]), pairs[worst]
     moves = []
