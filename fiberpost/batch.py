@@ -11,7 +11,6 @@ helpers stay off: the batch is the parallelism.
 
 from __future__ import annotations
 
-import multiprocessing
 import os
 import sys
 import time
@@ -20,7 +19,7 @@ from typing import Any, Callable
 
 from .cell import Cell
 from .errors import FiberpostError
-from .parallel import may_fork
+from .parallel import can_fan_out, fan_out
 from .planning.planner import PlanOptions, plan
 from .task import Task
 from .trajectory import Trajectory
@@ -62,16 +61,13 @@ def plan_one(cell: Cell, task: Task, options: PlanOptions, index: int) -> Course
     return CourseResult(index, task.name, result.trajectory, figures)
 
 
-_BATCH: tuple | None = None     # (cell, tasks, options) for forked workers: inherited, never pickled
-
-
-def _forked(index: int) -> CourseResult:
-    cell, tasks, options = _BATCH
-    return _in_worker(cell, tasks[index], options, index)
+def _plan_index(state: tuple, index: int) -> CourseResult:
+    cell, tasks, options = state
+    return plan_one(cell, tasks[index], options, index)
 
 
 def _in_worker(cell: Cell, task: Task, options: PlanOptions, index: int) -> CourseResult:
-    """plan_one in a batch worker, whose planner may not fork helpers of its own."""
+    """plan_one in a Dask worker, whose planner may not fork helpers of its own."""
     from .parallel import set_serial
 
     set_serial(True)
@@ -100,18 +96,11 @@ def plan_courses(cell: Cell, tasks: list[Task], options: PlanOptions = PlanOptio
         jobs = jobs or os.cpu_count() or 1
         if jobs < 1:
             raise FiberpostError(f"--jobs {jobs}: at least one worker is needed")
-        if jobs == 1 or total < 2 or not may_fork():
+        if can_fan_out(jobs, total):
+            fan_out(_plan_index, (cell, tasks, options), total, jobs, finished)
+        else:
             for index, task in enumerate(tasks):
                 finished(plan_one(cell, task, options, index))
-        else:
-            global _BATCH
-            _BATCH = (cell, tasks, options)
-            try:
-                with multiprocessing.get_context("fork").Pool(min(jobs, total)) as pool:
-                    for result in pool.imap_unordered(_forked, range(total)):
-                        finished(result)
-            finally:
-                _BATCH = None
     return sorted(done, key=lambda r: r.index)
 
 

@@ -130,7 +130,7 @@ def _urdf_bodies(cell: Cell) -> list[Body]:
             else:
                 raise CellError(f"{where}: collision geometry <{shape.tag}> is not supported (cylinder, sphere, box, "
                                 "mesh)")
-            bodies.append(_body(name, link.get("name"), local, shape.tag if shape.tag != "mesh" else "mesh", size))
+            bodies.append(_body(name, link.get("name"), local, shape.tag, size))
     return bodies
 
 

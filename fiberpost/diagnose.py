@@ -85,7 +85,7 @@ def diagnose(cell: Cell, task: Task, step: float | None = None, singularity_marg
 
 def _collisions(cell: Cell, graph: LayeredGraph) -> tuple[LayeredGraph, dict[int, dict[str, int]]]:
     """The graph with every colliding node dropped (eq. 9), and per frame the count of colliding nodes by their
-    closest pair. Whole turns of an axis do not change the geometry: variant 0 stands for all."""
+    closest pair (variant 0 standing for every turn, :meth:`LayeredGraph.geometry_values`)."""
     from dataclasses import replace
 
     from .collision import scene_for
@@ -94,7 +94,7 @@ def _collisions(cell: Cell, graph: LayeredGraph) -> tuple[LayeredGraph, dict[int
     if scene is None:
         return graph, {}
     i, k, p = np.nonzero(graph.cause == ADMISSIBLE)
-    q = np.stack([values[i, k, p, 0] for values in graph.axis_values] + [graph.q_p[k]], axis=-1)
+    q = graph.geometry_values(i, k, p)
     distance, pair = scene.distances(q, cutoff=scene.clearance)
     hit = np.flatnonzero(distance < scene.clearance)
     cause = graph.cause.copy()

@@ -32,6 +32,42 @@ def may_fork() -> bool:
     return "fork" in multiprocessing.get_all_start_methods() and not multiprocessing.current_process().daemon
 
 
+_FAN_OUT: tuple | None = None    # (fn, state) for fan_out's forked workers: inherited, never pickled
+
+
+def can_fan_out(jobs: int, count: int) -> bool:
+    """Whether ``count`` pieces of work are worth ``jobs`` forked workers here."""
+    return jobs > 1 and count > 1 and may_fork()
+
+
+def fan_out(fn: Callable[[object, int], T], state: object, count: int, jobs: int,
+            on_result: Callable[[T], None] | None = None) -> list[T]:
+    """``fn(state, i)`` for i in range(count) on ``min(jobs, count)`` forked workers, results in index order.
+
+    ``state`` reaches the workers by inheritance (never pickled); only the
+    results are. Inside the workers Beside and Renderer stay off (they are
+    the parallelism). ``on_result`` sees each result as it arrives.
+    """
+    global _FAN_OUT
+    _FAN_OUT = (fn, state)
+    results: list = [None] * count
+    try:
+        with multiprocessing.get_context("fork").Pool(min(jobs, count)) as pool:
+            for index, result in pool.imap_unordered(_fanned, range(count)):
+                results[index] = result
+                if on_result is not None:
+                    on_result(result)
+    finally:
+        _FAN_OUT = None
+    return results
+
+
+def _fanned(index: int):
+    set_serial(True)
+    fn, state = _FAN_OUT
+    return index, fn(state, index)
+
+
 class Beside(Generic[T]):
     """``Beside(fn)`` starts ``fn()`` in a forked child; ``.result()`` returns its value."""
 

@@ -16,7 +16,7 @@ from .cell import Cell
 from .collision import scene_for
 from .errors import FiberpostError, PlanningError
 from .output import write_files
-from .parallel import may_fork
+from .parallel import can_fan_out, fan_out
 from .planning.link import Link, plan_link
 from .planning.planner import PlanOptions
 from .ply import Ply
@@ -121,11 +121,8 @@ def plan_ply(cell: Cell, ply: Ply, options: PlanOptions = PlanOptions(), jobs: i
     return PlyPlan(ply, tuple(courses), links, timeline, dict(summary, _timing=plan_timing))
 
 
-_LINKS: tuple | None = None      # (cell, courses, scene) for forked workers
-
-
-def _link(k: int) -> Link | str:
-    cell, courses, scene = _LINKS
+def _link(state: tuple, k: int) -> Link | str:
+    cell, courses, scene = state
     a, b = courses[k], courses[k + 1]
     try:
         return plan_link(cell, a.trajectory.q[-1], b.trajectory.q[0], scene,
@@ -137,21 +134,15 @@ def _link(k: int) -> Link | str:
 def _plan_links(cell: Cell, courses: list[CourseResult], scene, jobs: int | None) -> tuple[Link, ...]:
     """The links between consecutive courses, on ``jobs`` forked workers (default every core); raise
     PlanningError naming every link that cannot be made."""
-    import multiprocessing
     import os
 
-    global _LINKS
     count = len(courses) - 1
     jobs = jobs or os.cpu_count() or 1
-    _LINKS = (cell, courses, scene)
-    try:
-        if jobs > 1 and count > 1 and may_fork():
-            with multiprocessing.get_context("fork").Pool(min(jobs, count)) as pool:
-                found = pool.map(_link, range(count))
-        else:
-            found = [_link(k) for k in range(count)]
-    finally:
-        _LINKS = None
+    state = (cell, courses, scene)
+    if can_fan_out(jobs, count):
+        found = fan_out(_link, state, count, jobs)
+    else:
+        found = [_link(state, k) for k in range(count)]
     failed = [f for f in found if isinstance(f, str)]
     if failed:
         raise PlanningError(f"{len(failed)} of {count} links cannot be made clear; nothing written:\n"

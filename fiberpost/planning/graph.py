@@ -85,6 +85,12 @@ class LayeredGraph:
         cols = [values[frame, k, posture, t] for values, t in zip(self.axis_values, turns)]
         return np.stack(cols + [self.q_p[k]], axis=-1)
 
+    def geometry_values(self, frame, k: np.ndarray, posture) -> np.ndarray:
+        """Axis values (N, dof + 1) of the nodes at (frame, k, posture) (k an index array; frame and posture
+        index arrays like it, or scalars) with variant 0: whole turns of an axis do not change the geometry, so these stand for every variant in collision
+        checks (an admissible node has variant 0's values)."""
+        return np.stack([values[frame, k, posture, 0] for values in self.axis_values] + [self.q_p[k]], axis=-1)
+
     def admissible_count(self) -> int:
         return int(sum(self.node_mask(p).sum() for p in range(self.postures)))
 

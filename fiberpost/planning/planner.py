@@ -122,9 +122,7 @@ def _drop_colliding_nodes(scene: Scene, graph: LayeredGraph, best: PostureOptimu
             continue
         checked[i, best.posture] = True
         ks = np.flatnonzero(cause[i, :, best.posture] == ADMISSIBLE)
-        # Geometry does not change with whole turns of an axis: variant 0's values stand for all (an
-        # admissible node has them, as for build_graph's node_filter).
-        q = np.stack([values[i, ks, best.posture, 0] for values in graph.axis_values] + [graph.q_p[ks]], axis=-1)
+        q = graph.geometry_values(i, ks, best.posture)
         d, _ = scene.distances(q, cutoff=scene.clearance)
         cause[i, ks[d < scene.clearance], best.posture] = COLLISION
         if not np.any(cause[i, :, best.posture] == ADMISSIBLE):

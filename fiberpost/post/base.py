@@ -311,3 +311,22 @@ def ply_parts(cell: Cell, courses: list[Trajectory], links: list, prefix: str) -
         parts.append(PlyPart(tuple(units), approach, course[0], retract, len(course),
                              float(sum(p.seconds for p in course))))
     return parts
+
+
+def part_views(part: PlyPart, view) -> tuple[list[dict], list]:
+    """A ply part's units for the templates and the points it uses, with ``view`` (ProgramPoint -> the
+    target's point view): course units get their points' views (``points``, ``views``) and ``duration``."""
+    units, used = [], []
+    for unit in part.units:
+        if unit["kind"] == "course":
+            views = [view(p) for p in unit["points"]]
+            units.append(dict(unit, points=views, views=views,
+                              duration=float(sum(p.seconds for p in unit["points"][1:]))))
+            used += views[1:]
+        else:
+            units.append(unit)
+            if unit["kind"] == "approach":
+                used += [view(part.approach), view(part.start)]
+            elif unit["kind"] == "retract":
+                used.append(view(part.retract))
+    return units, used

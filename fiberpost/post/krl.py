@@ -19,7 +19,7 @@ from .. import __version__
 from ..cell import Cell
 from ..trajectory import Trajectory
 from .base import (PostError, PostOptions, ProgramPoint, check_files, check_points, pack_units, part_names,
-                   ply_parts, program_name, program_points, program_units, template_environment)
+                   part_views, ply_parts, program_name, program_points, program_units, template_environment)
 
 MAX_LINES = 1400           # per file (RoboDK's KRC4 post splits there)
 MAX_BYTES = 4_000_000      # per file: a KRC4 hit its program memory around 4 MB
@@ -130,19 +130,7 @@ def emit_ply(cell: Cell, courses: list[Trajectory], links: list, options: PostOp
     files = {f"{name}.src": env.get_template("main.src.j2").render(dict(common, name=name, part_names=names)),
              f"{name}.dat": env.get_template("program.dat.j2").render(dict(common, name=name, points=[]))}
     for k, (part_name, part) in enumerate(zip(names, parts), start=1):
-        units, used = [], []
-        for unit in part.units:
-            if unit["kind"] == "course":
-                views = [view(p) for p in unit["points"]]
-                units.append(dict(unit, points=views, views=views,
-                                  duration=float(sum(p.seconds for p in unit["points"][1:]))))
-                used += views[1:]
-            else:
-                units.append(unit)
-                if unit["kind"] == "approach":
-                    used += [view(part.approach), view(part.start)]
-                elif unit["kind"] == "retract":
-                    used.append(view(part.retract))
+        units, used = part_views(part, view)
         context = dict(common, name=part_name, units=units, part=k, parts=len(parts), points=used,
                        approach=view(part.approach), start=view(part.start), retract=view(part.retract),
                        knots=part.knots, duration=part.duration)

@@ -16,7 +16,7 @@ from .. import __version__
 from ..cell import Cell
 from ..trajectory import Trajectory
 from .base import (PostError, PostOptions, ProgramPoint, check_files, check_points, pack_units, part_names,
-                   ply_parts, program_name, program_points, program_units, template_environment)
+                   part_views, ply_parts, program_name, program_points, program_units, template_environment)
 
 MAX_LINES = 5000           # per module (RoboDK's RAPID post splits there)
 MAX_BYTES = 4_000_000
@@ -95,18 +95,7 @@ def emit_ply(cell: Cell, courses: list[Trajectory], links: list, options: PostOp
     common = dict(_common(cell), knots=sum(p.knots for p in parts), duration=float(sum(p.duration for p in parts)))
     files = {f"{name}.mod": env.get_template("main.mod.j2").render(dict(common, name=name, part_names=names))}
     for k, (module, part) in enumerate(zip(names, parts), start=1):
-        units, used = [], []
-        for unit in part.units:
-            if unit["kind"] == "course":
-                views = [view(p) for p in unit["points"]]
-                units.append(dict(unit, points=views))
-                used += views[1:]
-            else:
-                units.append(unit)
-                if unit["kind"] == "approach":
-                    used += [view(part.approach), view(part.start)]
-                elif unit["kind"] == "retract":
-                    used.append(view(part.retract))
+        units, used = part_views(part, view)
         files[f"{module}.mod"] = env.get_template("program.mod.j2").render(dict(
             common, name=module, units=units, part=k, parts=len(parts), points=used, approach=view(part.approach),
             start=view(part.start), retract=view(part.retract), knots=part.knots, duration=part.duration))
