@@ -2,6 +2,7 @@
 
 - :mod:`.read`: a ply from a folder of course files or one CSV with a ``course`` column;
 - :mod:`.courses`: every course planned, on this machine's cores or a Dask cluster;
+- :mod:`.variants`: each course's wrist and turn variant, chosen for the links;
 - :mod:`.links`: the linking moves between consecutive courses;
 - :mod:`.job`: the whole ply (courses, links, the timeline, the CAN stream, the summary);
 - :mod:`.files`: its files and the folder written whole;

@@ -50,7 +50,7 @@ LIFT_SHARE = 0.12        # of the straight way's time: each end's part bent to r
 LEG_KNOTS = 8            # knots along each straight leg of the transfer, its ends included
 _LIFT_KNOTS = (9, 17, 33)      # knots along each lift, both ends included: more until the spline keeps to the axis
 _PROJECT_ROUNDS = 30
-_CHORD_ROUNDS = 4
+_CHORD_ROUNDS = 8
 CONTROLLER_ZONE = 0.001  # m: the corner zone of a link's moves in RAPID (z1)
 _LIFT_POWER = 1.5      # the lift's height grows as the 1.5th power of its share of the time
 _SLACK_MIN = 0.02     # the slowest axis's share of the bend
@@ -354,8 +354,8 @@ def _continuous(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, way: _Way, l
             middles = traj.spline()((traj.t[wide] + traj.t[wide + 1]) / 2)
             traj = _timed(free, np.insert(traj.q, wide + 1, middles, axis=0))
         else:
-            raise PlanningError(f"a link's straight moves between knots stray {chord * 1000:.1f} mm from its "
-                                f"spline, more than {budget * 1000:g} mm (a fiberpost bug; please report)")
+            raise _Collides(f"the straight moves between the link's knots stray {chord * 1000:.1f} mm from its "
+                            f"spline, more than {budget * 1000:g} mm")
         off = lift_problems(cell, traj)
         if off:
             raise _Collides(off[0])
