@@ -31,11 +31,6 @@ def snapshot(kr210):
     return read_trajectory_csv(SNAPSHOTS / "kr210-mandrel-trajectory.csv", kr210.axes)
 
 
-def _kinds(result) -> list[str]:
-    """The violations' kinds: their text up to the first colon or " by more than"."""
-    return sorted({v.split(":")[0].split(" by more than")[0] for v in result.violations})
-
-
 def _relaxed(cell):
     """The cell with velocity and acceleration limits out of reach and no lay-up speed: only ranges, the task
     and the course are checked."""
@@ -81,8 +76,8 @@ def test_a_joint_range_left_by_a_thousandth_of_a_degree(kr210, snapshot, side):
     assert check_trajectory(inside, free, None, collision=False).ok
     outside = _shifted(snapshot, j, bound - edge + math.copysign(math.radians(1e-3), bound - edge))
     result = check_trajectory(outside, free, None, collision=False)
-    assert _kinds(result) == ["A2 range"]
-    assert (" > max " if side == "max" else " < min ") in result.violations[0]
+    assert result.violations == ({"max": "A2 range: -4.9990 deg > max -5.0000 near t = 3.121 s",
+                                  "min": "A2 range: -140.0010 deg < min -140.0000 near t = 0.000 s"}[side],)
 
 
 def test_a_range_left_only_between_knots_is_caught_by_the_segment_extrema(planar):
@@ -95,7 +90,8 @@ def test_a_range_left_only_between_knots_is_caught_by_the_segment_extrema(planar
     traj = Trajectory(planar.axes, t, np.full(4, -1), q)
     assert np.max(traj.sample(0.001)[1][:, 0]) <= top + 1e-9      # no sample sees it ...
     free = _scaled_limits(planar, 1e6, 1e6)
-    assert _kinds(check_trajectory(traj, free, None, collision=False)) == ["A1 range"]   # ... the extrema do
+    assert check_trajectory(traj, free, None, collision=False).violations == (     # ... the extrema do
+        "A1 range: 170.0001 deg > max 170.0000 near t = 0.200 s",)
 
 
 @pytest.mark.parametrize("kind", ["velocity", "acceleration"])
@@ -109,7 +105,9 @@ def test_a_velocity_or_an_acceleration_above_its_limit(kr210, snapshot, kind):
                            **{kind: 0.995 * peak, ("acceleration" if kind == "velocity" else "velocity"): 1e3},
                            axis=j)
     result = check_trajectory(snapshot, tight, None, collision=False)
-    assert _kinds(result) == [f"{worst} {kind}"]
+    assert result.violations == ({
+        "velocity": "E1 velocity: 84.503 deg/s > limit 84.080 at t = 1.662 s (7 segments between 1.556 and 1.756 s)",
+        "acceleration": "A2 acceleration: 72.034 deg/s^2 > limit 71.673 at t = 3.282 s"}[kind],)
     assert check_trajectory(snapshot, tight, None, tolerance=0.006, collision=False).ok    # within 0.6 % widened
 
 
@@ -117,20 +115,24 @@ def test_the_tcp_speed_above_the_layup_speed(kr210, snapshot):
     speed = check_trajectory(snapshot, kr210, None, collision=False).tcp_speed_max
     slow = dataclasses.replace(kr210, layup_speed=0.995 * speed)
     result = check_trajectory(snapshot, slow, None, collision=False)
-    assert _kinds(result) == ["TCP speed"] and "> lay-up speed" in result.violations[0]
+    assert result.violations == ("TCP speed: 499.49 mm/s > lay-up speed 496.99 mm/s at t = 2.562 s",)
 
 
 @pytest.mark.parametrize("change, expected", [
     (lambda i: np.where(i == 99, 100, i), "task_index 100 is beyond the task's 100 frames"),
-    (lambda i: np.where(i == 0, -1, i), "the first knot must stand at task frame 0"),
-    (lambda i: np.where(i == 99, -1, i), "the first knot must stand at task frame 0 and the last at task frame 99"),
-    (lambda i: np.where(i == 40, 60, np.where(i == 60, 40, i)), "must name the frames in increasing order"),
-    (lambda i: np.where(i == 40, 39, i), "must name the frames in increasing order"),
+    (lambda i: np.where(i == 0, -1, i),
+     "the first knot must stand at task frame 0 and the last at task frame 99 (task_index -1 and 99)"),
+    (lambda i: np.where(i == 99, -1, i),
+     "the first knot must stand at task frame 0 and the last at task frame 99 (task_index 0 and -1)"),
+    (lambda i: np.where(i == 40, 60, np.where(i == 60, 40, i)),
+     "task rows must name the frames in increasing order: knot 41 names frame 41 after frame 60"),
+    (lambda i: np.where(i == 40, 39, i),
+     "task rows must name the frames in increasing order: knot 40 names frame 39 after frame 39"),
 ])
 def test_task_rows_that_do_not_stand_in_order_from_first_to_last(kr210, helix, snapshot, change, expected):
     broken = Trajectory(snapshot.axes, snapshot.t, change(snapshot.task_index), snapshot.q)
     result = check_trajectory(broken, kr210, helix, collision=False)
-    assert len(result.violations) == 1 and expected in result.violations[0]
+    assert result.violations == (expected,)
 
 
 def test_a_task_row_off_its_frame_in_position(kr210, helix, snapshot):
@@ -139,8 +141,8 @@ def test_a_task_row_off_its_frame_in_position(kr210, helix, snapshot):
     q[50, 0] += math.radians(0.002)
     result = check_trajectory(Trajectory(snapshot.axes, snapshot.t, snapshot.task_index, q), _relaxed(kr210), helix,
                               collision=False)
-    assert _kinds(result) == ["task rows off their frames in position"]
-    assert "first frame 50 by 0.0" in result.violations[0]
+    assert result.violations == ("task rows off their frames in position by more than 0.01 mm: 1 row(s), first frame "
+                                 "50 by 0.0611 mm",)
 
 
 def test_a_task_row_off_its_frame_in_orientation_only(kr210, helix, snapshot):
@@ -149,8 +151,8 @@ def test_a_task_row_off_its_frame_in_orientation_only(kr210, helix, snapshot):
     q[50, 5] += math.radians(0.02)
     result = check_trajectory(Trajectory(snapshot.axes, snapshot.t, snapshot.task_index, q), _relaxed(kr210), helix,
                               collision=False)
-    assert _kinds(result) == ["task rows off their frames in orientation"]
-    assert "first frame 50 by 0.0200 deg" in result.violations[0]
+    assert result.violations == ("task rows off their frames in orientation by more than 0.01 deg: 1 row(s), first "
+                                 "frame 50 by 0.0200 deg",)
 
 
 def _between(cell, traj: Trajectory, k: int, fractions) -> np.ndarray:
@@ -177,15 +179,15 @@ def test_a_frame_the_path_passes_turned_by_0_2_degree(kr210, helix, snapshot):
     frames[0, :3, :3] = frames[0, :3, :3] @ rot_z(math.radians(0.2))
     task, traj = _with_frames(helix, snapshot, 50, frames)
     result = check_trajectory(traj, kr210, task, collision=False)
-    assert _kinds(result) == ["task frame orientation"]
-    assert "worst frame 51 by 0.2000 deg" in result.violations[0]
+    assert result.violations == ("task frame orientation: 1 frame(s) with the head more than 0.1000 deg off at the "
+                                 "nearest point, worst frame 51 by 0.2000 deg",)
 
 
 def test_two_frames_the_path_passes_in_the_wrong_order(kr210, helix, snapshot):
     task, traj = _with_frames(helix, snapshot, 50, _between(kr210, snapshot, 50, [0.7, 0.3]))
     result = check_trajectory(traj, kr210, task, collision=False)
-    assert _kinds(result) == ["task frames passed out of order"]
-    assert "frame 52 at t = " in result.violations[0] and "before frame 51" in result.violations[0]
+    assert result.violations == ("task frames passed out of order: frame 52 at t = 1.6500 s before frame 51 at "
+                                 "t = 1.6614 s (1 such pair(s))",)
 
 
 def test_a_frame_the_path_misses_by_half_a_millimetre(kr210, helix, snapshot):
@@ -193,9 +195,10 @@ def test_a_frame_the_path_misses_by_half_a_millimetre(kr210, helix, snapshot):
     frames[0, :3, 3] += 0.0005 * frames[0, :3, 1]                   # beside the path, across the course
     task, traj = _with_frames(helix, snapshot, 50, frames)
     result = check_trajectory(traj, kr210, task, collision=False)
-    assert "task frames off the TCP path" in _kinds(result)
-    off = next(v for v in result.violations if v.startswith("task frames off the TCP path"))
-    assert "1 frame(s)" in off and "worst frame 51 by 0.5000 mm" in off
+    assert result.violations == (
+        "task frames off the TCP path: 1 frame(s) farther than the path tolerance 0.1000 mm, worst frame 51 by "
+        "0.5000 mm (nearest at t = 1.656 s)",
+        "path deviation: 0.4879 mm > path tolerance 0.1000 mm at t = 1.656 s (course segment 51)")
 
 
 def test_the_path_bulging_off_the_course_between_its_frames(kr210, helix, snapshot):
@@ -209,7 +212,8 @@ def test_the_path_bulging_off_the_course_between_its_frames(kr210, helix, snapsh
     bulged = Trajectory(snapshot.axes, np.insert(snapshot.t, k + 1, t_mid), np.insert(snapshot.task_index, k + 1, -1),
                         np.insert(snapshot.q, k + 1, q_mid, axis=0))
     result = check_trajectory(bulged, _relaxed(kr210), helix, collision=False)
-    assert _kinds(result) == ["path deviation"] and "(course segment 50)" in result.violations[0]
+    assert result.violations == (
+        "path deviation: 0.3043 mm > path tolerance 0.1000 mm at t = 1.656 s (course segment 50)",)
 
 
 def test_a_segment_faster_than_its_cam_feed(kr210, helix, snapshot):
@@ -217,18 +221,20 @@ def test_a_segment_faster_than_its_cam_feed(kr210, helix, snapshot):
     feed = np.full(len(helix) - 1, np.inf)
     feed[60:70] = 0.99 * speed * 0.5                                # half the speed the path runs there, about
     result = check_trajectory(snapshot, kr210, dataclasses.replace(helix, feed=feed), collision=False)
-    assert _kinds(result) == ["TCP speed"] and "> CAM feed" in result.violations[0]
-    assert "course segment 6" in result.violations[0]
+    assert result.violations == (
+        "TCP speed: 499.48 mm/s > CAM feed 247.25 mm/s of course segment 63 at t = 2.028 s",)
 
 
 def test_tolerance_widens_the_limits_and_not_the_rows(kr210, helix, snapshot):
     q = snapshot.q.copy()
     q[50, 0] += math.radians(0.002)
     shifted = Trajectory(snapshot.axes, snapshot.t, snapshot.task_index, q)
-    assert not check_trajectory(shifted, kr210, helix, tolerance=10.0, collision=False).ok
+    assert check_trajectory(shifted, kr210, helix, tolerance=10.0, collision=False).violations == (
+        "task rows off their frames in position by more than 0.01 mm: 1 row(s), first frame 50 by 0.0611 mm",)
     tight = dataclasses.replace(kr210, path_tolerance=0.5 * check_trajectory(snapshot, kr210, helix,
                                                                              collision=False).path_deviation_max)
-    assert _kinds(check_trajectory(snapshot, tight, helix, collision=False)) == ["path deviation"]
+    assert check_trajectory(snapshot, tight, helix, collision=False).violations == (
+        "path deviation: 0.0587 mm > path tolerance 0.0294 mm at t = 0.103 s (course segment 0)",)
     assert check_trajectory(snapshot, tight, helix, tolerance=1.01, collision=False).ok
 
 
@@ -311,8 +317,8 @@ def test_a_fixture_where_the_head_passes_is_caught_between_knots(kr210, helix, s
     cell = dataclasses.replace(kr210, collision={**kr210.collision, "fixtures": [ball]})
     assert "ball" in [b.name for b in scene_for(cell).obstacles]
     result = check_trajectory(snapshot, cell, helix)
-    assert _kinds(result) == ["collision clearance"]
-    assert "/ ball" in result.violations[0] and "below 10 mm" in result.violations[0]
+    assert result.violations == ("collision clearance: link_5 / ball in contact at t = 1.210 s, below 10 mm "
+                                 "(476 samples between 1.178 and 2.128 s)",)
     assert result.clearance[1].endswith("/ ball") and result.clearance[0] < 0.01
     low, high = (float(v) for v in result.violations[0].split("samples between ")[1].rstrip(" s)").split(" and "))
     assert low <= t <= high                                    # the colliding samples span where the ball is

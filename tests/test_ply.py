@@ -294,3 +294,21 @@ def test_write_ply_replaces_an_earlier_larger_ply_whole(tmp_path):
     assert (mine / "notes.txt").read_text() == "the user's"
     write_ply(mine, {"courses": {"1_a.csv": "a"}}, {"ply": "p"}, None, force=True)
     assert not (mine / "notes.txt").exists() and (mine / "courses" / "1_a.csv").read_text() == "a"
+
+
+def test_a_link_that_cannot_be_made_is_not_chosen_again():
+    """The variants' Viterbi choice (fiberpost.ply.variants.choose) never picks a refused link, and otherwise
+    keeps its optimum; three courses of one axis, two variants each (as planned, and a turn up)."""
+    from fiberpost.ply.variants import choose
+
+    class OneAxis:                     # the one thing choose() asks of a cell
+        def limit_arrays(self):
+            return {"velocity": np.array([1.0]), "acceleration": np.array([1.0])}
+
+    def ends(first, last):
+        return np.array(first, dtype=float)[:, None], np.array(last, dtype=float)[:, None]
+
+    courses = [ends([0.0, 6.0], [1.0, 7.0]), ends([1.0, 7.0], [2.0, 8.0]), ends([2.0, 8.0], [3.0, 9.0])]
+    assert choose(OneAxis(), courses) == [0, 0, 0]
+    assert choose(OneAxis(), courses, frozenset({(0, 0, 0)})) == [1, 1, 1]      # the cheapest way round it
+    assert choose(OneAxis(), courses, frozenset({(1, 0, 0)})) == [1, 1, 1]

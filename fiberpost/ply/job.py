@@ -79,6 +79,9 @@ class PlyPlan:
     timing_s: dict[str, float] = field(default_factory=dict)
 
 
+RECHOOSE_ROUNDS = 8   # choices of the variants made anew around links that cannot be made
+
+
 def plan_ply(cell: Cell, ply: Ply, options: PlanOptions = PlanOptions(), jobs: int | None = None,
              scheduler: str | None = None, progress: Progress | None = None) -> PlyPlan:
     """Plan every course of the ply and link them; raise PlanningError naming every course that failed."""
@@ -93,7 +96,9 @@ def plan_ply(cell: Cell, ply: Ply, options: PlanOptions = PlanOptions(), jobs: i
                                                              for c in failed))
     t1 = time.perf_counter()
     local_jobs = jobs if scheduler is None else None
-    courses = neighbourly(cell, ply, courses, options, local_jobs)
+    planned = courses
+    memo: dict = {}
+    courses, chosen = neighbourly(cell, ply, planned, options, local_jobs, memo=memo)
     t_variants = time.perf_counter()
     scene = scene_for(cell) if options.collision else None
     linked = [0]
@@ -101,9 +106,29 @@ def plan_ply(cell: Cell, ply: Ply, options: PlanOptions = PlanOptions(), jobs: i
     def link_done(_) -> None:
         linked[0] += 1
         if progress is not None:
-            progress(len(courses) + linked[0], total, f"link {linked[0]} of {len(courses) - 1}")
+            progress(len(courses) + min(linked[0], len(courses) - 1), total,
+                     f"link {min(linked[0], len(courses) - 1)} of {len(courses) - 1}")
 
-    links = _plan_links(cell, courses, scene, local_jobs, link_done)
+    # A link that cannot be made between the chosen variants is refused and the variants chosen anew, until
+    # every link is made, or no other choice is left, or after RECHOOSE_ROUNDS choices.
+    made: dict[tuple, Link | str] = {}
+    refused: set[tuple] = set()
+    rounds = 0
+    while True:
+        keys = [(k, chosen[k], chosen[k + 1]) for k in range(len(courses) - 1)]
+        todo = [k for k, key in enumerate(keys) if key not in made]
+        for k, found in zip(todo, _plan_links(cell, courses, todo, scene, local_jobs, link_done)):
+            made[keys[k]] = found
+        failed = [key for key in keys if isinstance(made[key], str)]
+        if not failed or all(key in refused for key in failed) or rounds == RECHOOSE_ROUNDS:
+            break
+        rounds += 1
+        refused.update(failed)
+        courses, chosen = neighbourly(cell, ply, planned, options, local_jobs, frozenset(refused), memo)
+    if failed:
+        raise PlanningError(f"{len(failed)} of {len(keys)} links cannot be made clear; nothing written:\n"
+                            + "\n".join(f"  {made[key]}" for key in failed))
+    links = tuple(made[key] for key in keys)
     pieces: list[Trajectory] = []
     for k, course in enumerate(courses):
         if k:
@@ -136,25 +161,32 @@ def plan_ply(cell: Cell, ply: Ply, options: PlanOptions = PlanOptions(), jobs: i
     return PlyPlan(ply, tuple(courses), links, timeline, summary, timing)
 
 
-def neighbourly(cell: Cell, ply: Ply, courses: list[CourseResult], options: PlanOptions,
-                jobs: int | None) -> list[CourseResult]:
-    """The courses in the variants (:mod:`fiberpost.ply.variants`) that make the links' bounds least, each
-    flipped course that is chosen checked as its course was (collisions included, on ``jobs`` workers); one
-    that fails is not offered again and the choice is made anew."""
+def neighbourly(cell: Cell, ply: Ply, courses: list[CourseResult], options: PlanOptions, jobs: int | None,
+                refused: frozenset[tuple] = frozenset(), memo: dict | None = None) -> tuple[list[CourseResult], list]:
+    """The courses in the variants (:mod:`fiberpost.ply.variants`) that make the links' bounds least, and each
+    one's variant, each flipped course that is chosen checked as its course was (collisions included, on
+    ``jobs`` workers); one that fails is not offered again and the choice is made anew. ``refused``: links
+    (k, variant of course k, variant of course k + 1) that cannot be made, not chosen again; ``memo`` keeps the
+    flip checks from one call to the next."""
     import os
 
     from ..kinematics import posture_names
     from .variants import apply, choose, course_variants, flip_exists
 
     trajectories = [c.trajectory for c in courses]
-    flip_ok = [flip_exists(cell, t) for t in trajectories]
-    checked = [False] * len(courses)
+    memo = {} if memo is None else memo
+    if "flip_ok" not in memo:
+        memo["flip_ok"] = [flip_exists(cell, t) for t in trajectories]
+        memo["checked"] = [False] * len(courses)
+    flip_ok, checked = memo["flip_ok"], memo["checked"]
     jobs = jobs or os.cpu_count() or 1
     while True:
         variants = [course_variants(cell, t, ok) for t, ok in zip(trajectories, flip_ok)]
         runs = [[apply(cell, t, v) for v in vs] for t, vs in zip(trajectories, variants)]
         ends = [(np.stack([r.q[0] for r in rs]), np.stack([r.q[-1] for r in rs])) for rs in runs]
-        pick = choose(cell, ends)
+        barred = frozenset((k, variants[k].index(a), variants[k + 1].index(b)) for k, a, b in refused
+                           if a in variants[k] and b in variants[k + 1])
+        pick = choose(cell, ends, barred)
         doubt = [k for k, i in enumerate(pick) if variants[k][i].flip and not checked[k]]
         if not doubt:
             break
@@ -174,7 +206,7 @@ def neighbourly(cell: Cell, ply: Ply, courses: list[CourseResult], options: Plan
         if variant.flip:
             figures["posture"] = names[(names.index(course.figures["posture"]) + len(names) // 2) % len(names)]
         out.append(replace(course, trajectory=runs[k][pick[k]], figures=figures))
-    return out
+    return out, [variants[k][i] for k, i in enumerate(pick)]
 
 
 def _flip_clear(state: tuple, n: int) -> bool:
@@ -185,9 +217,9 @@ def _flip_clear(state: tuple, n: int) -> bool:
     return check_trajectory(trajectories[n], cell, tasks[n], collision=collision).ok
 
 
-def _link(state: tuple, k: int) -> Link | str:
-    cell, courses, scene = state
-    a, b = courses[k], courses[k + 1]
+def _link(state: tuple, n: int) -> Link | str:
+    cell, courses, scene, which = state
+    a, b = courses[which[n]], courses[which[n] + 1]
     try:
         return plan_link(cell, a.trajectory.q[-1], b.trajectory.q[0], scene,
                          f"{a.index + 1} ({a.name}) -> {b.index + 1} ({b.name})")
@@ -195,26 +227,21 @@ def _link(state: tuple, k: int) -> Link | str:
         return str(exc)
 
 
-def _plan_links(cell: Cell, courses: list[CourseResult], scene, jobs: int | None, done) -> tuple[Link, ...]:
-    """The links between consecutive courses, on ``jobs`` forked workers (default every core); raise
-    PlanningError naming every link that cannot be made."""
+def _plan_links(cell: Cell, courses: list[CourseResult], which: list[int], scene, jobs: int | None,
+                done) -> list[Link | str]:
+    """The links from course k to k + 1 for k in ``which``, on ``jobs`` forked workers (default every core):
+    each a Link, or the error that says why it cannot be made."""
     import os
 
-    count = len(courses) - 1
     jobs = jobs or os.cpu_count() or 1
-    state = (cell, courses, scene)
-    if can_fan_out(jobs, count):
-        found = fan_out(_link, state, count, jobs, done)
-    else:
-        found = []
-        for k in range(count):
-            found.append(_link(state, k))
-            done(found[-1])
-    failed = [f for f in found if isinstance(f, str)]
-    if failed:
-        raise PlanningError(f"{len(failed)} of {count} links cannot be made clear; nothing written:\n"
-                            + "\n".join(f"  {f}" for f in failed))
-    return tuple(found)
+    state = (cell, courses, scene, which)
+    if can_fan_out(jobs, len(which)):
+        return fan_out(_link, state, len(which), jobs, done)
+    found = []
+    for n in range(len(which)):
+        found.append(_link(state, n))
+        done(found[-1])
+    return found
 
 
 def ply_stream(cell: Cell, result: PlyPlan):

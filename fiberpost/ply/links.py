@@ -193,10 +193,14 @@ def _vias(cell: Cell, a: np.ndarray, b: np.ndarray) -> list[np.ndarray]:
 
 def _project(cell: Cell, reference: np.ndarray, target: np.ndarray, weight: np.ndarray) -> np.ndarray:
     """Axis values nearest the reference ones (axis j's deviation weighted by 1 / weight[j]) whose TCP is at
-    the target points (workpiece frame): Gauss-Newton on the linearized constraint, the minimum-norm step each
-    round. _Collides when it does not converge."""
+    the target points (workpiece frame), inside the joint ranges: Gauss-Newton on the linearized constraint,
+    the minimum-norm step each round; an axis that would leave its range is held at its bound (weight 0) and
+    the others make up for it. _Collides when it does not converge."""
     from ..check import reached_points
 
+    lim = cell.limit_arrays()
+    reference = np.clip(reference, lim["min"], lim["max"])
+    weights = np.broadcast_to(weight, reference.shape).copy()
     q = reference.copy()
     eye = _JACOBIAN_STEP * np.eye(q.shape[1])
     for _ in range(_PROJECT_ROUNDS):
@@ -208,9 +212,17 @@ def _project(cell: Cell, reference: np.ndarray, target: np.ndarray, weight: np.n
         jac = np.transpose(shifted - p[:, None, :], (0, 2, 1)) / _JACOBIAN_STEP          # (n, 3, axes)
         pull = reference - q
         rhs = np.einsum("nij,nj->ni", jac, pull) + c
-        gram = np.einsum("nij,j,nkj->nik", jac, weight, jac)
-        lam = np.linalg.solve(gram, rhs[..., None])[..., 0]
-        q = q + pull - weight * np.einsum("nij,ni->nj", jac, lam)
+        gram = np.einsum("nij,nj,nkj->nik", jac, weights, jac)
+        try:
+            lam = np.linalg.solve(gram, rhs[..., None])[..., 0]
+        except np.linalg.LinAlgError:
+            break
+        q = q + pull - weights * np.einsum("nij,ni->nj", jac, lam)
+        out = (q < lim["min"]) | (q > lim["max"])
+        if out.any():           # held at the bound from now on: the reference there, and no more freedom
+            reference = np.where(out, np.clip(q, lim["min"], lim["max"]), reference)
+            weights[out] = 0.0
+            q = np.clip(q, lim["min"], lim["max"])
     raise _Collides("the head cannot follow the tool axis off the part there")
 
 
@@ -308,7 +320,8 @@ def _knots(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, way: _Way, lift: 
         slope_down = -(bend_down[-1] - bend_down[-2]) / du * span
         v = np.linspace(0.0, 1.0, _TRANSFER_KNOTS)[1:-1]
         inner = reference(LIFT_SHARE + v * span) + _hermite(v, bend_up[-1], slope_up, bend_down[-1], slope_down)
-        return np.vstack([up, inner, down[::-1]])
+        lim = cell.limit_arrays()
+        return np.vstack([up, np.clip(inner, lim["min"], lim["max"]), down[::-1]])
     weight = velocity ** 2
     up = _lift(cell, corners[0] * u[:, None] + q_end * (1 - u[:, None]), q_end, u * lift, weight)
     down = _lift(cell, corners[-1] * u[:, None] + q_start * (1 - u[:, None]), q_start, u * lift, weight)

@@ -109,17 +109,23 @@ def course_variants(cell: Cell, traj: Trajectory, flip_clear: bool) -> list[Vari
     return out
 
 
-def choose(cell: Cell, ends: list[tuple[np.ndarray, np.ndarray]]) -> list[int]:
+def choose(cell: Cell, ends: list[tuple[np.ndarray, np.ndarray]],
+           refused: frozenset[tuple[int, int, int]] = frozenset()) -> list[int]:
     """For each course, the index of its variant that makes the sum of the link bounds least. ``ends``: per
-    course, its variants' first and last knots ((V, axes), (V, axes)). Ties go to the lower index."""
+    course, its variants' first and last knots ((V, axes), (V, axes)); ``refused``: links (k, i, j) from
+    variant i of course k to variant j of course k + 1 that cannot be made, never chosen. Ties go to the
+    lower index."""
     from .links import rest_to_rest
 
     lim = cell.limit_arrays()
     cost = np.zeros(len(ends[0][0]))
     back = []
-    for (_, last), (first, _) in zip(ends[:-1], ends[1:]):
+    for k, ((_, last), (first, _)) in enumerate(zip(ends[:-1], ends[1:])):
         # bound[i, j]: from variant i's end of this course to variant j's start of the next.
         bound = rest_to_rest(first[None, :, :] - last[:, None, :], lim["velocity"], lim["acceleration"]).max(axis=-1)
+        for kk, i, j in refused:
+            if kk == k:
+                bound[i, j] = np.inf
         total = cost[:, None] + bound
         best = np.argmin(total, axis=0)
         back.append(best)
