@@ -13,6 +13,7 @@ from fiberpost.canbus import cia402 as co
 from fiberpost.canbus.check import check_stream
 from fiberpost.canbus.files import read_stream, write_stream
 from fiberpost.canbus.stream import Frame, build_stream, settings_for
+from fiberpost.errors import FiberpostError
 from fiberpost.trajectory import Trajectory, read_trajectory_csv, trajectory_csv
 
 SNAPSHOTS = Path(__file__).parent / "snapshots"
@@ -90,26 +91,6 @@ def _replace_rpdo(frames, settings, k, target):
     word, _ = co.parse_rpdo1(frames[idx].data)
     frames[idx] = dataclasses.replace(frames[idx], data=co.rpdo1(word, target))
     return frames
-
-
-@pytest.mark.parametrize(("change", "expected"), [
-    (lambda f, s: f[:5] + [dataclasses.replace(f[5], data=f[5].data[:7])] + f[6:], "has DLC 7, expected 8"),
-    (lambda f, s: f[:40] + [Frame(f[40].t, 0x123, b"\x00")] + f[40:], "identifier 0x123"),
-    (lambda f, s: f[:100] + [dataclasses.replace(f[100], t=f[100].t + 0.0005)] + f[101:]
-     if f[100].can_id == co.SYNC else f[:101] + [dataclasses.replace(f[101], t=f[101].t + 0.0005)] + f[102:],
-     "SYNC period not constant"),
-    (lambda f, s: f[:200] + [f[201]] + f[200:], "exactly one RPDO must follow every SYNC"),
-    (lambda f, s: _replace_rpdo(f, s, 300, s.max_position + 10), "outside the software limits"),
-    (lambda f, s: _replace_rpdo(f, s, 300, co.parse_rpdo1(f[[i for i, x in enumerate(f) if x.can_id == s.rpdo_id][300]].data)[1] + 200000),
-     "set point velocity"),
-    (lambda f, s: _replace_rpdo(f, s, 0, 12345), "first set point"),
-    (lambda f, s: _replace_rpdo(f, s, 500, co.parse_rpdo1(f[[i for i, x in enumerate(f) if x.can_id == s.rpdo_id][500]].data)[1] + 3),
-     "differs from the trajectory's"),
-    (lambda f, s: [x for x in f if not (x.can_id == co.NMT and x.data[0] == co.NMT_START)], "NMT start"),
-])
-def test_each_kind_of_broken_stream_is_caught(stream, change, expected):
-    problems = _broken(stream, change)
-    assert any(expected in p for p in problems), problems
 
 
 def test_can_check_cli_lists_problems_and_exits_non_zero(tmp_path, stream):
@@ -256,3 +237,273 @@ def test_a_set_point_acceleration_just_above_the_limit_is_caught(stream, factor,
         changed[rpdo[m]] = dataclasses.replace(changed[rpdo[m]], data=co.rpdo1(word, target + jump))
     problems = check_stream(changed, settings, None)
     assert any("set point acceleration" in p for p in problems) == caught, problems
+
+
+# The stream's settings, each from its figure, and every way a [drive] table can be wrong.
+
+def _drive(cell, **changes):
+    return dataclasses.replace(cell, drive={**cell.drive, **changes})
+
+
+def test_every_setting_against_its_figure(kr210):
+    s = settings_for(kr210)
+    per_rad = 1048576 * 120.0 / (2 * np.pi)
+    assert s == dataclasses.replace(s, node_id=1, cycle=0.004, increments_per_rad=per_rad,
+                                    min_position=int(np.ceil(np.radians(-270.0) * per_rad)),
+                                    max_position=int(np.floor(np.radians(270.0) * per_rad)),
+                                    max_velocity=int(np.floor(np.radians(90.0) * per_rad)),
+                                    max_acceleration=int(np.floor(np.radians(120.0) * per_rad)),
+                                    following_window=int(round(0.5e-3 / 0.25 * per_rad)), rpdo_cob_id=None)
+    assert (s.rpdo_id, s.sdo_id) == (0x201, 0x601)
+    other = settings_for(kr210, node_id=127, cycle_ms=255)
+    assert (other.node_id, other.cycle, other.rpdo_id, other.sdo_id) == (127, 0.255, 0x27F, 0x67F)
+    assert settings_for(kr210, node_id=1, cycle_ms=1).cycle == 0.001
+    assert settings_for(_drive(kr210, rpdo_cob_id=0x181)).rpdo_id == 0x181
+    assert settings_for(_drive(kr210, rpdo_cob_id=0x57F)).rpdo_id == 0x57F
+    # Without a part, the following window is taken over a 250 mm radius; at least one increment.
+    assert settings_for(dataclasses.replace(kr210, part=None)).following_window == s.following_window
+    slim = dataclasses.replace(kr210, part=dataclasses.replace(kr210.part, radius=0.5))
+    assert settings_for(slim).following_window == int(round(0.5e-3 / 0.5 * per_rad))
+    assert settings_for(_drive(kr210, max_tcp_deviation_mm=1e-9)).following_window == 1
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        s.node_id = 2
+
+
+@pytest.mark.parametrize("key", ["cycle_ms", "encoder_counts", "gear_ratio", "max_tcp_deviation_mm"])
+@pytest.mark.parametrize("value", [0, -1.0, True, "4", float("nan"), float("inf"), None])
+def test_a_drive_number_that_is_not_positive(kr210, key, value):
+    with pytest.raises(FiberpostError) as err:
+        settings_for(_drive(kr210, **{key: value}))
+    assert str(err.value) == (f"{kr210.path}: [drive] {key} must be a positive number for the CAN stream, "
+                              f"got {value!r}")
+
+
+@pytest.mark.parametrize("node", [0, 128, 1.5, True, "1", float("nan"), None])
+def test_a_node_id_outside_1_to_127(kr210, node):
+    with pytest.raises(FiberpostError) as err:
+        settings_for(_drive(kr210, node_id=node))
+    assert str(err.value) == f"{kr210.path}: [drive] node_id = {node!r} is not a CANopen node id (1..127)"
+    if node is not None:
+        with pytest.raises(FiberpostError) as err:
+            settings_for(kr210, node_id=node)
+        assert str(err.value) == f"--node-id = {node!r} is not a CANopen node id (1..127)"
+
+
+@pytest.mark.parametrize("cycle", [0.5, 1.5, 256])
+def test_a_cycle_that_is_not_whole_ms_up_to_255(kr210, cycle):
+    with pytest.raises(FiberpostError) as err:
+        settings_for(_drive(kr210, cycle_ms=cycle))
+    assert str(err.value) == (f"{kr210.path}: [drive] cycle_ms = {cycle:g} ms: the interpolation period (0x60C2) "
+                              "takes whole ms, 1..255")
+    with pytest.raises(FiberpostError) as err:
+        settings_for(kr210, cycle_ms=cycle)
+    assert str(err.value) == f"--cycle-ms = {cycle:g} ms: the interpolation period (0x60C2) takes whole ms, 1..255"
+
+
+@pytest.mark.parametrize("cob", [0x180, 0x580, 0x080, True, "0x201", 0x201 + 0.0])
+def test_an_rpdo_identifier_outside_the_pdo_range(kr210, cob):
+    with pytest.raises(FiberpostError) as err:
+        settings_for(_drive(kr210, rpdo_cob_id=cob))
+    assert str(err.value) == (f"{kr210.path}: [drive] rpdo_cob_id {cob!r} is not a free 11-bit PDO identifier "
+                              "(0x181..0x57F)")
+
+
+def _e1(cell, **changes):
+    return dataclasses.replace(cell, limits=cell.limits[:-1] + (dataclasses.replace(cell.limits[-1], **changes),))
+
+
+def test_figures_beyond_their_cia402_types(kr210):
+    """0x607A/0x607D are INTEGER32, 0x607F, 0x60C5/0x60C6 and 0x6065 UNSIGNED32: a figure that does not fit
+    is refused by name; one that fits UNSIGNED32 and not INTEGER32 is written unsigned."""
+    fine = _drive(_e1(kr210, min=np.radians(-30.0), max=np.radians(30.0)), encoder_counts=2**24, gear_ratio=716.0)
+    s = settings_for(fine)
+    assert 2**31 <= s.max_velocity < 2**32 and 2**31 <= s.max_acceleration < 2**32
+    frames, _ = build_stream(Trajectory(kr210.axes, np.array([0.0, 0.1]), np.array([0, 1]), np.zeros((2, 7))), s)
+    values = {(i, sub): data for i, sub, data in (co.parse_sdo_download(f.data) for f in frames
+                                                  if f.can_id == s.sdo_id)}
+    assert values[(0x607F, 0)] == s.max_velocity.to_bytes(4, "little")
+    assert values[(0x60C5, 0)] == values[(0x60C6, 0)] == s.max_acceleration.to_bytes(4, "little")
+    per_rad = 2**24 * 716.0 / (2 * np.pi)
+    for cell, message in (
+            (_drive(kr210, encoder_counts=2**24, gear_ratio=716.0),
+             f"E1's range is {int(np.floor(np.radians(270.0) * per_rad))} increments, beyond INTEGER32 "
+             "(0x607A, 0x607D)"),
+            (_e1(fine, velocity=np.radians(170.0)),
+             f"E1's velocity limit is {int(np.floor(np.radians(170.0) * per_rad))} increments/s, beyond "
+             "UNSIGNED32 (0x607F)"),
+            (_e1(fine, acceleration=np.radians(170.0)),
+             f"E1's acceleration limit is {int(np.floor(np.radians(170.0) * per_rad))} increments/s^2, beyond "
+             "UNSIGNED32 (0x60C5, 0x60C6)"),
+            (_drive(fine, max_tcp_deviation_mm=1000.0),
+             f"the following error window is {int(round(1.0 / 0.25 * per_rad))} increments, beyond UNSIGNED32 "
+             "(0x6065)")):
+        with pytest.raises(FiberpostError) as err:
+            settings_for(cell)
+        assert str(err.value) == f"{kr210.path}: [drive]: {message}"
+
+
+def _sdo_set(frames, settings, key, value, size):
+    """The stream with the SDO download of ``key`` (index, sub) carrying ``value`` instead."""
+    out = list(frames)
+    for i, f in enumerate(out):
+        if f.can_id == settings.sdo_id and co.parse_sdo_download(f.data)[:2] == key:
+            out[i] = dataclasses.replace(f, data=co.sdo_download(key[0], key[1], value, size, value < 0))
+    return out
+
+
+def _rpdo_target(frames, settings, k):
+    return co.parse_rpdo1(frames[[i for i, x in enumerate(frames) if x.can_id == settings.rpdo_id][k]].data)[1]
+
+
+def _sync_index(frames, n):
+    return [i for i, f in enumerate(frames) if f.can_id == co.SYNC][n]
+
+
+BROKEN_STREAMS = {
+    "seven frames cut short": (
+        lambda f, s: [dataclasses.replace(x, data=x.data[:7]) if 1 <= i <= 7 else x for i, x in enumerate(f)]),
+    "time going back": (lambda f, s: f[:30] + [dataclasses.replace(f[30], t=f[29].t - 0.001)] + f[31:]),
+    "no NMT pre-operational first": lambda f, s: f[1:],
+    "an SDO upload among the downloads": (
+        lambda f, s: f[:3] + [dataclasses.replace(f[3], data=bytes([0x40]) + f[3].data[1:])] + f[4:]),
+    "another mode of operation": lambda f, s: _sdo_set(f, s, (0x6060, 0), 7, 1),
+    "another interpolation period": lambda f, s: _sdo_set(f, s, (0x60C2, 1), 5, 1),
+    "RPDO1 left disabled": lambda f, s: [x for i, x in enumerate(f) if i != 7],
+    "one SYNC only": lambda f, s: f[:_sync_index(f, 1)],
+    "an RPDO before the first SYNC": (
+        lambda f, s: f[:18] + [dataclasses.replace(f[_sync_index(f, 0) + 1], t=f[17].t)] + f[18:]),
+    "no mode of operation": lambda f, s: f[:8] + f[9:],
+    "a cycle without its RPDO": lambda f, s: f[:_sync_index(f, 3) + 1] + f[_sync_index(f, 3) + 2:],
+    "enabled again after the course": lambda f, s: [
+        dataclasses.replace(x, data=co.rpdo1(co.ENABLE_OPERATION, co.parse_rpdo1(x.data)[1]))
+        if i == len(f) - 1 else x for i, x in enumerate(f)],
+    "a set point beyond the software limit": lambda f, s: _replace_rpdo(f, s, 300, s.max_position + 10),
+    "a set point jump": lambda f, s: _replace_rpdo(f, s, 300, _rpdo_target(f, s, 300) + 200000),
+    "another first set point": lambda f, s: _replace_rpdo(f, s, 0, 12345),
+    "a set point 3 increments off": lambda f, s: _replace_rpdo(f, s, 500, _rpdo_target(f, s, 500) + 3),
+    "no NMT start": lambda f, s: [x for x in f if not (x.can_id == co.NMT and x.data[0] == co.NMT_START)],
+    "an identifier of another stream": lambda f, s: f[:40] + [Frame(f[40].t, 0x123, b"\x00")] + f[40:],
+}
+
+
+@pytest.mark.parametrize("name", sorted(BROKEN_STREAMS))
+def test_every_problem_a_broken_stream_has_in_words(stream, name):
+    problems = _broken(stream, BROKEN_STREAMS[name])
+    assert problems == EXPECTED_PROBLEMS[name]
+
+
+EXPECTED_PROBLEMS = {
+    'RPDO1 left disabled': [
+        'configuration: 0x1400.1 RPDO1 COB-ID = 0x201 (enabled) missing or wrong (found 0x80000201)',
+    ],
+    'a cycle without its RPDO': [
+        'exactly one RPDO must follow every SYNC (cycle 3 has 0)',
+    ],
+    'a set point 3 increments off': [
+        "enabled cycle 480: set point -21146376 differs from the trajectory's -21146379 by 3 increments "
+        '(more than one; 1 cycles)',
+    ],
+    'a set point beyond the software limit': [
+        'cycle 300: set point 94371850 increments is outside the software limits [-94371840, 94371840] (1 '
+        'cycles)',
+        'cycle 301: set point velocity 23299907000 increments/s is above the limit 31457280 (+1 increment '
+        'per cycle) (2 cycles)',
+        'cycle 300: set point acceleration 11638104500000 increments/s^2 is above the limit 41943040 (+2 '
+        'increments per cycle^2) (3 cycles)',
+        "enabled cycle 280: set point 94371850 differs from the trajectory's 1267148 by 93104702 increments "
+        '(more than one; 1 cycles)',
+    ],
+    'a set point jump': [
+        'cycle 301: set point velocity 73731500 increments/s is above the limit 31457280 (+1 increment per '
+        'cycle) (1 cycles)',
+        'cycle 300: set point acceleration 25016750000 increments/s^2 is above the limit 41943040 (+2 '
+        'increments per cycle^2) (3 cycles)',
+        "enabled cycle 280: set point 1467148 differs from the trajectory's 1267148 by 200000 increments "
+        '(more than one; 1 cycles)',
+    ],
+    'an RPDO before the first SYNC': [
+        'exactly one RPDO must follow every SYNC (before the first SYNC)',
+    ],
+    'an SDO upload among the downloads': [
+        'frame 3: SDO request is not an expedited download',
+    ],
+    'an identifier of another stream': [
+        "frame 40 at 0.064000 s: identifier 0x123 is not one of the stream's (NMT 0x000, SYNC 0x080, SDO "
+        '0x601, RPDO1 0x201)',
+    ],
+    'another first set point': [
+        'cycle 1: set point velocity 4422696000 increments/s is above the limit 31457280 (+1 increment per '
+        'cycle) (1 cycles)',
+        'cycle 1: set point acceleration 1105674000000 increments/s^2 is above the limit 41943040 (+2 '
+        'increments per cycle^2) (1 cycles)',
+        "the first set point 12345 is not the trajectory's start 17703129 increments",
+    ],
+    'another interpolation period': [
+        'configuration: 0x60C2.1 interpolation period = 4 (ms, the cycle) missing or wrong (found 5)',
+    ],
+    'another mode of operation': [
+        'configuration: 0x6060 modes of operation = 8 (CSP) missing or wrong (found 7)',
+    ],
+    'enabled again after the course': [
+        'controlword sequence must be 0x06, 0x07, 0x0F (the course), 0x07, 0x06; found 0x06, 0x07, 0x0F, '
+        '0x07, 0x06, 0x0F',
+        "enabled cycle 10: set point 17702797 differs from the trajectory's 17703129 by 332 increments (more "
+        'than one; 821 cycles)',
+    ],
+    'no NMT pre-operational first': [
+        'the stream must start with NMT pre-operational for node 1',
+    ],
+    'no NMT start': [
+        'NMT start must come once, after the SDO configuration and before the first SYNC',
+    ],
+    'no mode of operation': [
+        'configuration: 0x6060 modes of operation = 8 (CSP) missing or wrong (found nothing)',
+    ],
+    'one SYNC only': [
+        'fewer than 2 SYNC frames',
+    ],
+    'seven frames cut short': [
+        'frame 1 at 0.001000 s: 0x601 has DLC 7, expected 8',
+        'frame 2 at 0.002000 s: 0x601 has DLC 7, expected 8',
+        'frame 3 at 0.003000 s: 0x601 has DLC 7, expected 8',
+        'frame 4 at 0.004000 s: 0x601 has DLC 7, expected 8',
+        'frame 5 at 0.005000 s: 0x601 has DLC 7, expected 8',
+        'frame 6 at 0.006000 s: 0x601 has DLC 7, expected 8',
+        '... (stopped listing framing problems)',
+    ],
+    'time going back': [
+        'frame 30: time goes back from 0.040100 to 0.039100 s',
+        'SYNC period not constant: cycle 6 is -0.900 ms (expected 4; 2 cycles off)',
+    ],
+}
+
+
+def test_set_point_rates_are_allowed_one_increment_of_rounding():
+    """At a 4 ms cycle and limits of 4 increments per cycle (1000 increments/s) and 1 per cycle^2
+    (62,500 increments/s^2), a step of 5 increments (one of rounding) passes and 6 do not; a second difference
+    of 3 (two of rounding) passes and 4 do not; the software limits are inclusive."""
+    from fiberpost.canbus.check import _limits
+    from fiberpost.canbus.stream import StreamSettings
+
+    s = StreamSettings(1, 0.004, 1.0, -100, 100, 1000, 62500, 1)
+    assert _limits(np.array([0, 5, 10, 15]), s) == []
+    assert _limits(np.array([0, 6, 12, 18]), s) == [
+        "cycle 1: set point velocity 1500 increments/s is above the limit 1000 (+1 increment per cycle) (3 cycles)"]
+    assert _limits(np.array([0, 0, 3]), s) == []
+    assert _limits(np.array([0, 0, 4, 4]), s) == [
+        "cycle 1: set point acceleration 250000 increments/s^2 is above the limit 62500 (+2 increments per "
+        "cycle^2) (2 cycles)"]
+    assert _limits(np.array([-100, -99, 0, 99, 100]), s) == [
+        "cycle 2: set point velocity 24750 increments/s is above the limit 1000 (+1 increment per cycle) (2 cycles)",
+        "cycle 1: set point acceleration 6125000 increments/s^2 is above the limit 62500 (+2 increments per "
+        "cycle^2) (2 cycles)"]
+    assert _limits(np.array([100, 101, 101]), s)[0] == (
+        "cycle 1: set point 101 increments is outside the software limits [-100, 100] (2 cycles)")
+    assert _limits(np.array([-101, -100, -100]), s)[0] == (
+        "cycle 0: set point -101 increments is outside the software limits [-100, 100] (1 cycles)")
+
+
+def test_a_stream_shorter_than_its_trajectory(stream):
+    traj, settings, frames, _ = stream
+    longer = Trajectory(traj.axes, traj.t * 1.5, traj.task_index, traj.q)
+    assert check_stream(frames, settings, longer) == ["the stream has 957 enabled cycles; the trajectory needs 1357"]

@@ -323,3 +323,190 @@ def test_a_fixture_where_the_head_passes_is_caught_between_knots(kr210, helix, s
     low, high = (float(v) for v in result.violations[0].split("samples between ")[1].rstrip(" s)").split(" and "))
     assert low <= t <= high                                    # the colliding samples span where the ball is
     assert check_trajectory(snapshot, cell, helix, collision=False).ok
+
+
+# The checks' own arithmetic, against brute force and hand figures.
+
+def _random_trajectory(seed: int, knots: int = 7) -> Trajectory:
+    """A clamped spline of random knots on the planar cell's three axes, starting at a random time."""
+    rng = np.random.default_rng(seed)
+    t = np.cumsum(np.concatenate([[rng.uniform(0.5, 2.0)], rng.uniform(0.05, 1.0, knots - 1)]))
+    return Trajectory(("A1", "A2", "E1"), t, np.full(knots, -1), rng.uniform(-2.0, 2.0, (knots, 3)))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_segment_extrema_are_the_cubics_own(seed):
+    """Per segment and axis, the max, min and the time of the largest magnitude of position, velocity and
+    acceleration, against 20,001 samples of the segment (to 1e-6 of the value, 1e-3 of the segment's time)."""
+    from fiberpost.check import segment_extrema
+
+    traj = _random_trajectory(seed)
+    ext = segment_extrema(traj)
+    spline = traj.spline()
+    for k in range(traj.knots - 1):
+        t = np.linspace(traj.t[k], traj.t[k + 1], 20001)
+        h = traj.t[k + 1] - traj.t[k]
+        for order, kind in enumerate(("position", "velocity", "acceleration")):
+            values = spline(t, order)
+            hi, lo, t_worst = (e[k] for e in ext[kind])
+            scale = np.abs(values).max()
+            assert np.allclose(hi, values.max(axis=0), atol=1e-6 * scale, rtol=0), (kind, k)
+            assert np.allclose(lo, values.min(axis=0), atol=1e-6 * scale, rtol=0), (kind, k)
+            assert np.allclose(t_worst, t[np.argmax(np.abs(values), axis=0)], atol=1e-3 * h, rtol=0), (kind, k)
+
+
+def test_segment_extrema_of_a_cubic_whose_leading_coefficient_is_one():
+    """From rest at 1 rad to rest at 0.5 rad in 1 s: q = 1 - 0.5 (3 u^2 - 2 u^3) = u^3 - 1.5 u^2 + 1; the
+    velocity 3 u^2 - 3 u is most negative (-0.75 rad/s) at u = 0.5."""
+    from fiberpost.check import segment_extrema
+
+    traj = Trajectory(("A1", "A2", "E1"), np.array([0.0, 1.0]), np.full(2, -1),
+                      np.array([[1.0, 0.0, 0.0], [0.5, 0.0, 0.0]]))
+    assert traj.spline().c[0, 0, 0] == 1.0
+    hi, lo, t_worst = segment_extrema(traj)["velocity"]
+    assert (hi[0, 0], lo[0, 0], t_worst[0, 0]) == (0.0, -0.75, 0.5)
+    hi, lo, t_worst = segment_extrema(traj)["position"]
+    assert (hi[0, 0], lo[0, 0], t_worst[0, 0]) == (1.0, 0.5, 0.0)
+
+
+def test_segment_extrema_of_a_parabola():
+    """A quadratic piece (no cubic term): q = (u - 0.25)^2 from u = 0 to 1 has its minimum 0 at u = 0.25."""
+    from scipy.interpolate import PPoly
+
+    from fiberpost.check import segment_extrema
+
+    class Parabola(Trajectory):
+        def spline(self):
+            c = np.zeros((4, 1, 3))
+            c[:, 0, 0] = [0.0, 1.0, -0.5, 0.0625]            # u^2 - u / 2 + 1 / 16
+            return PPoly(c, self.t)
+
+    traj = Parabola(("A1", "A2", "E1"), np.array([0.0, 1.0]), np.full(2, -1), np.zeros((2, 3)))
+    hi, lo, t_worst = segment_extrema(traj)["position"]
+    assert (hi[0, 0], lo[0, 0], t_worst[0, 0]) == (0.5625, 0.0, 1.0)
+
+
+def test_reached_points_are_the_origins_of_the_reached_frames(planar):
+    from fiberpost.check import reached_points
+
+    cell = planar
+    assert np.abs(cell.robot_base[:3, 3]).max() > 0.1          # the robot stands away from the world's origin
+    lim = cell.limit_arrays()
+    q = np.random.default_rng(7).uniform(lim["min"], lim["max"], (20, len(cell.axes)))
+    assert np.allclose(reached_points(cell, q), reached_frames(cell, q)[:, :3, 3], atol=1e-12, rtol=0)
+
+
+def test_frame_errors_of_planar_and_spatial_tasks():
+    from fiberpost.check import frame_errors
+    from fiberpost.geometry import rot_x
+
+    want = np.tile(np.eye(4), (3, 1, 1))
+    reached = want.copy()
+    reached[:, :3, 3] = [[0.003, 0.004, 0.0], [0.0, 0.0, 0.5], [0.0, 0.0, 0.0]]     # 5 mm in plane; 0.5 m off it
+    reached[2, :3, :3] = rot_x(math.pi)                      # turned half a turn
+    planar = Task("planar", None, want, position_only=True)
+    spatial = Task("spatial", None, want, position_only=False)
+    pos, ang = frame_errors(planar, reached, want)
+    assert np.allclose(pos, [0.005, 0.0, 0.0], atol=1e-15) and np.all(ang == 0.0)
+    pos, ang = frame_errors(spatial, reached, want)
+    assert np.allclose(pos, [0.005, 0.5, 0.0], atol=1e-15)
+    assert np.allclose(ang, [0.0, 0.0, math.pi], atol=1e-7) and not np.isnan(ang).any()
+    # Rounding can put the cosine of half a turn just below -1: still half a turn, not NaN.
+    axis = np.array([1.0, 2.0, 3.0]) / np.sqrt(14.0)
+    half = 2 * np.outer(axis, axis) - np.eye(3)              # the rotation by pi about axis
+    turned = want[:1].copy()
+    turned[0, :3, :3] = half
+    assert frame_errors(spatial, turned, want[:1])[1][0] == pytest.approx(math.pi, abs=1e-7)
+
+
+def test_the_check_results_are_frozen_and_their_types_resolve():
+    import typing
+
+    from fiberpost.check import CheckResult, Passing
+
+    result = CheckResult((), {}, {})
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        result.violations = ("x",)
+    for cls in (CheckResult, Passing):
+        assert typing.get_type_hints(cls)
+
+
+def test_the_checks_memory_estimate(planar, monkeypatch):
+    """3 kB per dense sample (1 ms) and 1 kB per knot, asked of the memory budget before sampling."""
+    from fiberpost import memory
+
+    asked = []
+    real = memory.require
+    monkeypatch.setattr(memory, "require", lambda need, what: (asked.append((need, what)), real(need, what)))
+    t = np.array([0.0, 0.5, 2.0])
+    q = np.zeros((3, 3))
+    q[:, 1] = 1.0
+    check_trajectory(Trajectory(planar.axes, t, np.full(3, -1), q), planar, None, collision=False)
+    assert asked[0] == (pytest.approx(2.0 / 0.001 * 3000 + 3 * 1000.0, rel=1e-12),
+                        "checking 2 s of trajectory every 1 ms")
+
+
+def _planar_run(planar, t, a1, e1=None) -> Trajectory:
+    """A trajectory of the planar cell: A1 (and E1) through the given values (deg), A2 held at 30 deg."""
+    n = len(t)
+    q = np.zeros((n, 3))
+    q[:, 0], q[:, 1] = np.radians(a1), np.radians(30.0)
+    if e1 is not None:
+        q[:, 2] = np.radians(e1)
+    return Trajectory(planar.axes, np.asarray(t, dtype=float), np.full(n, -1), q)
+
+
+def test_every_violation_of_a_run_that_breaks_range_velocity_and_acceleration(planar):
+    """A1 through 0, 100, 171, 100 deg a second apart: above its range (at the segment from 1 s), its velocity
+    and its acceleration, each with the segments where it is broken."""
+    run = _planar_run(planar, [0, 1, 2, 3], [0, 100, 171, 100])
+    assert check_trajectory(run, planar, None, collision=False).violations == (
+        "A1 range: 173.0926 deg > max 170.0000 near t = 1.000 s",
+        "A1 velocity: 140.476 deg/s > limit 90.000 at t = 0.861 s (3 segments between 0.000 and 3.000 s)",
+        "A1 acceleration: 357.600 deg/s^2 > limit 300.000 at t = 3.000 s (2 segments between 0.000 and 3.000 s)")
+    low = _planar_run(planar, [0, 1, 2, 3], [0, -100, -100, -172])
+    assert check_trajectory(low, planar, None, collision=False).violations == (
+        "A1 range: -172.0000 deg < min -170.0000 near t = 2.000 s",
+        "A1 velocity: 136.268 deg/s > limit 90.000 at t = 0.581 s (2 segments between 0.000 and 3.000 s)",
+        "A1 acceleration: 468.800 deg/s^2 > limit 300.000 at t = 0.000 s (3 segments between 0.000 and 3.000 s)")
+    one = _planar_run(planar, [0, 1, 2, 3], [0, 0, 100, 100])             # one segment too fast
+    assert check_trajectory(one, planar, None, collision=False).violations == (
+        "A1 velocity: 120.000 deg/s > limit 90.000 at t = 1.500 s",)
+    assert check_trajectory(one, planar, None, tolerance=0.25, collision=False).violations == (
+        "A1 velocity: 120.000 deg/s > limit 112.500 at t = 1.500 s",)
+    assert check_trajectory(one, planar, None, tolerance=0.34, collision=False).ok
+
+
+@pytest.mark.parametrize("side", ["max", "min"])
+def test_a_range_is_left_only_beyond_its_slack(planar, side):
+    """A knot 1e-9 rad beyond a bound (the float slack of the range check) passes; 1.5e-9 rad does not."""
+    from fiberpost.check import _RANGE_SLACK
+
+    free = _scaled_limits(planar, 1e6, 1e6)
+    lim = planar.limits[0]
+    sign = 1.0 if side == "max" else -1.0
+    bound = lim.max if side == "max" else lim.min
+    for beyond, ok in ((_RANGE_SLACK, True), (1.5 * _RANGE_SLACK, False)):
+        q = np.zeros((2, 3))
+        q[:, 1] = 0.5
+        q[:, 0] = [bound + sign * beyond, bound - sign * 0.5]
+        traj = Trajectory(planar.axes, np.array([0.0, 1.0]), np.full(2, -1), q)
+        assert check_trajectory(traj, free, None, collision=False).ok == ok, beyond
+    assert _RANGE_SLACK == 1e-9
+
+
+def test_a_velocity_and_an_acceleration_exactly_at_their_limits_pass(planar):
+    """E1 from rest to rest through 1 rad in 1 s: the cubic 3 u^2 - 2 u^3 peaks at 1.5 rad/s (u = 0.5) and
+    6 rad/s^2 (the ends), exactly; limits of exactly that pass, a hair less do not."""
+    run = Trajectory(planar.axes, np.array([0.0, 1.0]), np.full(2, -1), np.array([[0.0, 0.5, 0.0], [0.0, 0.5, 1.0]]))
+
+    def with_e1(velocity, acceleration):
+        return dataclasses.replace(planar, limits=planar.limits[:2] + (dataclasses.replace(
+            planar.limits[2], velocity=velocity, acceleration=acceleration),))
+
+    exact = check_trajectory(run, with_e1(1.5, 6.0), None, collision=False)
+    assert exact.ok and exact.velocity_ratio["E1"] == 1.0 and exact.acceleration_ratio["E1"] == 1.0
+    assert check_trajectory(run, with_e1(1.5 * (1 - 1e-12), 6.0), None, collision=False).violations == (
+        "E1 velocity: 85.944 deg/s > limit 85.944 at t = 0.500 s",)
+    assert check_trajectory(run, with_e1(1.5, 6.0 * (1 - 1e-12)), None, collision=False).violations == (
+        "E1 acceleration: 343.775 deg/s^2 > limit 343.775 at t = 0.000 s",)

@@ -9,6 +9,8 @@ from . import cia402 as co
 from .stream import Frame, StreamSettings, setpoints
 
 _MAX_LISTED = 5
+_SIGNED = {(co.MODES_OF_OPERATION, 0), (co.INTERPOLATION_PERIOD, 2), (co.SOFTWARE_LIMITS, 1),
+           (co.SOFTWARE_LIMITS, 2)}      # INTEGER8 and INTEGER32 objects; the others the stream writes unsigned
 
 
 def check_stream(frames: list[Frame], settings: StreamSettings, traj: Trajectory | None = None) -> list[str]:
@@ -48,13 +50,16 @@ def check_stream(frames: list[Frame], settings: StreamSettings, traj: Trajectory
         except ValueError:
             problems.append(f"frame {k}: SDO request is not an expedited download")
             continue
-        config[(index, sub)] = int.from_bytes(data, "little", signed=True)
+        config[(index, sub)] = int.from_bytes(data, "little", signed=(index, sub) in _SIGNED)
     for key, want, name in (((co.MODES_OF_OPERATION, 0), co.CSP, "0x6060 modes of operation = 8 (CSP)"),
                             ((co.INTERPOLATION_PERIOD, 1), int(round(settings.cycle * 1000)),
-                             "0x60C2.1 interpolation period = the cycle"),
-                            ((co.RPDO1_COMMUNICATION, 1), settings.rpdo_id, "0x1400.1 RPDO1 COB-ID enabled")):
-        if config.get(key) != want:
-            problems.append(f"configuration: {name} missing or wrong (found {config.get(key)!r})")
+                             f"0x60C2.1 interpolation period = {settings.cycle * 1000:g} (ms, the cycle)"),
+                            ((co.RPDO1_COMMUNICATION, 1), settings.rpdo_id,
+                             f"0x1400.1 RPDO1 COB-ID = 0x{settings.rpdo_id:X} (enabled)")):
+        found = config.get(key)
+        if found != want:
+            shown = "nothing" if found is None else f"0x{found:X}" if key[0] == co.RPDO1_COMMUNICATION else found
+            problems.append(f"configuration: {name} missing or wrong (found {shown})")
 
     sync = np.flatnonzero(ids == co.SYNC)
     rpdo = np.flatnonzero(ids == settings.rpdo_id)

@@ -93,17 +93,25 @@ def settings_for(cell: Cell, node_id: int | None = None, cycle_ms: float | None 
     e1 = cell.limits[-1]
     lo, hi = math.ceil(e1.min * per_rad), math.floor(e1.max * per_rad)
     if max(abs(lo), abs(hi)) >= 2**31:
-        raise FiberpostError(f"E1's range is {max(abs(lo), abs(hi))} increments, beyond INT32 (0x607A)")
+        raise FiberpostError(f"{cell.path}: [drive]: E1's range is {max(abs(lo), abs(hi))} increments, beyond "
+                             "INTEGER32 (0x607A, 0x607D)")
     radius = cell.part.radius if cell.part is not None else 0.25
     window = number("max_tcp_deviation_mm") / 1000.0 / radius * per_rad
     cob = drive.get("rpdo_cob_id")
-    if cob is not None:
-        reserved = {co.NMT, co.SYNC, co.SDO_RX + node, co.SDO_TX + node}
-        if isinstance(cob, bool) or not isinstance(cob, int) or not 0x181 <= cob <= 0x57F or cob in reserved:
-            raise FiberpostError(f"{cell.path}: [drive] rpdo_cob_id {cob!r} is not a free 11-bit PDO identifier "
-                                 "(0x181..0x57F)")
-    return StreamSettings(node, cycle / 1000.0, per_rad, lo, hi, int(math.floor(e1.velocity * per_rad)),
-                          int(math.floor(e1.acceleration * per_rad)), max(1, int(round(window))), cob)
+    # The PDO range of CiA 301's predefined connection set: NMT (0x000), SYNC (0x080), EMCY and the SDOs
+    # (0x580.., 0x600..) lie outside it.
+    if cob is not None and (isinstance(cob, bool) or not isinstance(cob, int) or not 0x181 <= cob <= 0x57F):
+        raise FiberpostError(f"{cell.path}: [drive] rpdo_cob_id {cob!r} is not a free 11-bit PDO identifier "
+                             "(0x181..0x57F)")
+    velocity, acceleration = int(math.floor(e1.velocity * per_rad)), int(math.floor(e1.acceleration * per_rad))
+    following = max(1, int(round(window)))
+    for value, what in ((velocity, "E1's velocity limit is {} increments/s, beyond UNSIGNED32 (0x607F)"),
+                        (acceleration, "E1's acceleration limit is {} increments/s^2, beyond UNSIGNED32 "
+                                       "(0x60C5, 0x60C6)"),
+                        (following, "the following error window is {} increments, beyond UNSIGNED32 (0x6065)")):
+        if value >= 2**32:
+            raise FiberpostError(f"{cell.path}: [drive]: " + what.format(value))
+    return StreamSettings(node, cycle / 1000.0, per_rad, lo, hi, velocity, acceleration, following, cob)
 
 
 _CYCLE_BYTES = 2000
