@@ -510,3 +510,80 @@ def test_a_velocity_and_an_acceleration_exactly_at_their_limits_pass(planar):
         "E1 velocity: 85.944 deg/s > limit 85.944 at t = 0.500 s",)
     assert check_trajectory(run, with_e1(1.5, 6.0 * (1 - 1e-12)), None, collision=False).violations == (
         "E1 acceleration: 343.775 deg/s^2 > limit 343.775 at t = 0.000 s",)
+
+
+# check --link: a linking move, planned from the bundled course's end back to its start (a snapshot).
+
+@pytest.fixture(scope="module")
+def link(kr210):
+    return read_trajectory_csv(SNAPSHOTS / "kr210-mandrel-link.csv", kr210.axes)
+
+
+def _moved(traj: Trajectory, rows, axis: int, by: float) -> Trajectory:
+    q = traj.q.copy()
+    q[rows, axis] += by
+    return Trajectory(traj.axes, traj.t, traj.task_index, q)
+
+
+def test_the_link_snapshot_passes_check_link(kr210, link):
+    from fiberpost.check import check_link
+
+    result = check_link(link, kr210)
+    assert result.ok and result.tcp_speed_max is None and result.task_error is None
+    assert result.clearance[0] > kr210.collision["clearance_mm"] / 1000.0
+    # Off the course the head moves faster than the lay-up speed, which check --link does not apply.
+    assert check_trajectory(link, kr210, None, collision=False).violations[0].startswith("TCP speed")
+
+
+def test_a_link_that_leaves_or_meets_the_part_off_its_tool_axis(kr210, link):
+    from fiberpost.check import check_link
+
+    lifted = int(np.argmax(np.linalg.norm(reached_frames(kr210, link.q)[:, :3, 3]
+                                          - reached_frames(kr210, link.q[:1])[0, :3, 3], axis=-1) > 0.01))
+    leaves = _moved(link, slice(1, lifted), 0, math.radians(0.01))
+    result = check_link(leaves, kr210, collision=False)
+    assert result.violations == EXPECTED_LINK["leaves"]
+    meets = _moved(link, slice(-lifted, -1), 0, math.radians(0.01))
+    result = check_link(meets, kr210, collision=False)
+    assert result.violations == EXPECTED_LINK["meets"]
+    assert check_link(leaves, kr210, tolerance=10.0, collision=False).ok
+
+
+def test_a_link_of_another_cell_or_too_fast(kr210, link):
+    from fiberpost.check import check_link
+
+    other = Trajectory(("B1",) + link.axes[1:], link.t, link.task_index, link.q)
+    assert check_link(other, kr210).violations == (
+        "axes B1,A2,A3,A4,A5,A6,E1 do not match the cell's A1,A2,A3,A4,A5,A6,E1",)
+    fast = Trajectory(link.axes, link.t * 0.9, link.task_index, link.q)
+    result = check_link(fast, kr210, collision=False)
+    assert result.violations == EXPECTED_LINK["fast"]
+
+
+def test_a_fixture_on_the_links_way(kr210, link):
+    from fiberpost.check import check_link
+    from fiberpost.kinematics import forward
+
+    t = link.t[len(link.t) // 2]
+    flange = (kr210.robot_base @ forward(kr210, link.spline()(t)[None, :-1]))[0]
+    ball = {"name": "ball", "frame": "world", "shape": "sphere", "radius": 40.0,
+            "xyz": (flange[:3, 3] * 1000).tolist(), "abc": [0.0, 0.0, 0.0]}
+    cell = dataclasses.replace(kr210, collision={**kr210.collision, "fixtures": [ball]})
+    result = check_link(link, cell)
+    assert result.violations == EXPECTED_LINK["ball"]
+    assert result.clearance == (-1.0, "head / ball", 1.357)
+
+
+EXPECTED_LINK = {
+    "leaves": ("the link leaves the part off its tool axis: 0.3721 mm beside it 6.7 mm out (path tolerance "
+               "0.1000 mm)",),
+    "meets": ("the link meets the part off its tool axis: 0.3186 mm beside it 6.7 mm out (path tolerance "
+              "0.1000 mm)",),
+    "fast": ("E1 velocity: 99.800 deg/s > limit 90.000 at t = 1.546 s (31 segments between 0.668 and 1.957 s)",
+             "A2 acceleration: 88.810 deg/s^2 > limit 72.200 at t = 0.000 s (3 segments between 0.000 and 2.647 s)",
+             "A5 acceleration: 124.042 deg/s^2 > limit 100.800 at t = 2.323 s (26 segments between 0.128 and "
+             "2.647 s)",
+             "E1 acceleration: 147.679 deg/s^2 > limit 120.000 at t = 0.668 s (48 segments between 0.000 and "
+             "2.587 s)"),
+    "ball": ("collision clearance: head / ball in contact at t = 1.357 s, below 10 mm",),
+}
