@@ -312,3 +312,30 @@ def test_a_link_that_cannot_be_made_is_not_chosen_again():
     assert choose(OneAxis(), courses) == [0, 0, 0]
     assert choose(OneAxis(), courses, frozenset({(0, 0, 0)})) == [1, 1, 1]      # the cheapest way round it
     assert choose(OneAxis(), courses, frozenset({(1, 0, 0)})) == [1, 1, 1]
+
+
+def test_a_ply_larger_than_a_controller_holds_is_split_into_programs(planned, kr210, monkeypatch):
+    # With the controller's program memory lowered to 60 kB, the 3-course ply's KRL becomes programs run one
+    # after another, each within the limit, each after the first starting with a block coincidence move where
+    # the previous one ends (no motion); read back in order, they are the timeline.
+    from fiberpost.ply import Timeline
+    from fiberpost.post import krl, post_ply
+
+    courses, links = _planned_pieces(planned, kr210)
+    _, whole = post_ply(kr210, courses, links, "krl")
+    monkeypatch.setattr(krl, "PROGRAM_BYTES", 60_000)
+    _, split = post_ply(kr210, courses, links, "krl")
+    mains = sorted(n for n in split if n.count("_") == 2 and n.endswith(".src"))
+    assert "FP_HELIX45.src" not in split and mains == [f"FP_HELIX45_{j + 1}.src" for j in range(len(mains))]
+    assert len(mains) >= 2 and sum(len(t) for t in whole.values()) > 60_000
+    for j in range(1, len(mains) + 1):
+        own = {n: t for n, t in split.items() if n.startswith(f"FP_HELIX45_{j}")}
+        assert sum(len(t.encode()) for t in own.values()) <= 60_000
+        assert f"Program {j} of {len(mains)} of the ply" in split[f"FP_HELIX45_{j}.src"]
+    second = split["FP_HELIX45_2_1.src"]
+    assert second.index("; where the previous program ends") < second.index("Link from course")
+    timeline = Timeline(tuple(x for pair in zip(courses, [l.trajectory for l in links] + [None]) for x in pair
+                              if x is not None))
+    program = krl.read(split, "FP_HELIX45", kr210.axes)
+    np.testing.assert_allclose(program.t, timeline.t, atol=1e-6 * len(timeline.t))
+    np.testing.assert_allclose(np.degrees(program.q), np.degrees(timeline.q), atol=5e-4)

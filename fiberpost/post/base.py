@@ -443,6 +443,8 @@ def part_views(part: PlyPart, view, units: list[dict] | None = None) -> tuple[li
             used += [view(part.approach), view(part.start)]
         elif unit["kind"] == "retract":
             used.append(view(part.retract))
+        elif unit["kind"] == "resume":
+            used += unit["views"]
     return units, used
 
 

@@ -147,13 +147,50 @@ def emit_ply(cell: Cell, courses: list[Trajectory], links: list, options: PostOp
 
     # A course's part longer than --max-lines is split as one course's program is: where the motion stops.
     groups = split_ply_parts(parts, view, lines, max_lines, "KRL part", moving=False)
-    names = part_names(name, len(groups), 24)
-    files = {f"{name}.src": env.render("main.src.j2", dict(common, name=name, part_names=names)),
-             f"{name}.dat": env.render("program.dat.j2", dict(common, name=name, points=[]))}
-    for k, (part_name, (part, units)) in enumerate(zip(names, groups), start=1):
-        files.update(render(part_name, part, units, k, len(groups)))
-    check_files(files, max_lines, None, PROGRAM_BYTES, _BYTES_SOURCE)
+
+    def program(main: str, chosen: list, number: int, count: int) -> dict[str, str]:
+        names = part_names(main, len(chosen), 24)
+        context = dict(common, name=main, part_names=names, program=number, programs=count,
+                       knots=sum(part.knots for part, _ in chosen),
+                       duration=float(sum(part.duration for part, _ in chosen)))
+        files = {f"{main}.src": env.render("main.src.j2", context),
+                 f"{main}.dat": env.render("program.dat.j2", dict(context, points=[]))}
+        for k, (part_name, (part, units)) in enumerate(zip(names, chosen), start=1):
+            files.update(render(part_name, part, units, k, len(chosen)))
+        return files
+
+    files = program(name, groups, 1, 1)
+    if sum(len(text.encode("utf-8")) for text in files.values()) <= PROGRAM_BYTES:
+        check_files(files, max_lines, None, PROGRAM_BYTES, _BYTES_SOURCE)
+        return files
+    # More than a controller holds: programs run one after another, each within the limit, split where a link
+    # starts (at rest at a course's end, where the previous program leaves the robot).
+    sizes = [sum(len(text.encode("utf-8")) for text in render(name + "_1_1", part, units, 1, 1).values())
+             for part, units in groups]
+    runs: list[list[int]] = [[]]
+    for g, size in enumerate(sizes):
+        starts_link = bool(groups[g][1]) and groups[g][1][0].get("label", "").startswith("Link")
+        reserve = _MAIN_BYTES + _CALL_BYTES * (len(runs[-1]) + 1)     # the main program calling the parts
+        if runs[-1] and starts_link and sum(sizes[i] for i in runs[-1]) + size > PROGRAM_BYTES - reserve:
+            runs.append([])
+        runs[-1].append(g)
+    names = part_names(name, len(runs), 22)
+    files = {}
+    for j, (main, run) in enumerate(zip(names, runs), start=1):
+        chosen = [groups[g] for g in run]
+        if j > 1:                      # block coincidence where the robot stands, before the link's spline
+            part, units = chosen[0]
+            here = units[0]["views"][0]
+            chosen[0] = (part, [{"kind": "resume", "views": [here], "point": here, "after": names[j - 2]}]
+                         + list(units))
+        own = program(main, chosen, j, len(runs))
+        check_files(own, max_lines, None, PROGRAM_BYTES, _BYTES_SOURCE)
+        files.update(own)
     return files
+
+
+_MAIN_BYTES = 2_000     # a split ply's main program: its header and footer (.src and .dat) ...
+_CALL_BYTES = 40        # ... and a line per part it calls
 
 
 _E6AXIS = re.compile(r"\{([^}]*)\}")
@@ -180,14 +217,26 @@ def _parse_e6axis(text: str, axes: tuple[str, ...]) -> np.ndarray:
     return np.radians([float(fields[a]) for a in axes])
 
 
+_RESUME = "; where the previous program ends"
 _CALL = re.compile(r"^\s*(\w+)\(\)\s*$", re.MULTILINE)
 
 
 def read(files: dict[str, str], name: str, axes: tuple[str, ...]) -> KrlProgram:
-    """Parse a program written by :func:`emit` back, parts in the order the main program calls them."""
-    main = files[f"{name}.src"]
-    calls = [c for c in _CALL.findall(main) if f"{c}.src" in files]
-    sources = [(files[f"{c}.src"], files.get(f"{c}.dat", "")) for c in calls] or [(main, files.get(f"{name}.dat", ""))]
+    """Parse a program written by :func:`emit` or :func:`emit_ply` back, parts in the order the main program
+    calls them; a ply split into programs ``NAME_1``, ``NAME_2``, ... is read as one, in that order."""
+    mains = [name]
+    if f"{name}.src" not in files:
+        mains = []
+        while f"{name}_{len(mains) + 1}.src" in files:
+            mains.append(f"{name}_{len(mains) + 1}")
+    if not mains:
+        raise PostError(f"no program {name}.src (or {name}_1.src) among the files")
+    sources = []
+    for main_name in mains:
+        main = files[f"{main_name}.src"]
+        calls = [c for c in _CALL.findall(main) if f"{c}.src" in files]
+        sources += ([(files[f"{c}.src"], files.get(f"{c}.dat", "")) for c in calls]
+                    or [(main, files.get(f"{main_name}.dat", ""))])
     moves, blocks, total = [], [], 0.0
     for src, dat in sources:
         declared = {m.group(1).upper(): m.group(2) for m in _DECL.finditer(dat)}
@@ -202,6 +251,8 @@ def read(files: dict[str, str], name: str, axes: tuple[str, ...]) -> KrlProgram:
                 block = None
                 continue
             if (m := _SPTP.match(line)) is not None:
+                if _RESUME in line:               # where the previous program left the robot: no motion
+                    continue
                 ref = m.group(2)
                 literal = ref if ref.startswith("{") else declared.get(ref.upper())
                 if literal is None:
