@@ -460,9 +460,19 @@ def _clearance(traj: Trajectory, cell: Cell, scene: Scene, contact: Scene) -> tu
     _collides(q, in_lift, scene, contact, lambda k: f"at t = {t[k]:.3f} s")
     best, pair = math.inf, ""
     for which, mask in ((contact, in_lift), (scene, ~in_lift)):
-        if mask.any():
-            exact, names = which.distances(q[mask])
-            k = int(np.argmin(exact))
-            if exact[k] < best:
-                best, pair = float(exact[k]), names[k]
+        if not mask.any():
+            continue
+        # Exact below the cutoff (Scene.distances): doubled from the clearance until the smallest is below it.
+        cutoff = 2 * which.clearance
+        while True:
+            found, names = which.distances(q[mask], cutoff=cutoff)
+            k = int(np.argmin(found))
+            if found[k] < cutoff or not math.isfinite(cutoff):
+                break
+            cutoff = 2 * cutoff if cutoff < _EXACT_BEYOND else math.inf
+        if found[k] < best:
+            best, pair = float(found[k]), names[k]
     return best, pair
+
+
+_EXACT_BEYOND = 10.0   # m: past this cutoff every distance is computed
