@@ -457,22 +457,20 @@ def _clearance(traj: Trajectory, cell: Cell, scene: Scene, contact: Scene) -> tu
     from ..check import link_samples
 
     t, q, in_lift = link_samples(traj, cell, scene)
-    _collides(q, in_lift, scene, contact, lambda k: f"at t = {t[k]:.3f} s")
     best, pair = math.inf, ""
     for which, mask in ((contact, in_lift), (scene, ~in_lift)):
         if not mask.any():
             continue
-        # Exact below the cutoff (Scene.distances): doubled from the clearance until the smallest is below it.
-        cutoff = 2 * which.clearance
-        while True:
-            found, names = which.distances(q[mask], cutoff=cutoff)
-            k = int(np.argmin(found))
-            if found[k] < cutoff or not math.isfinite(cutoff):
-                break
-            cutoff = 2 * cutoff if cutoff < _EXACT_BEYOND else math.inf
+        # Scene.distances is exact below its cutoff: the exact distance of the sample whose bound is least is
+        # a cutoff the smallest distance lies below.
+        bound, names = which.distances(q[mask], cutoff=which.clearance)
+        first = int(np.argmin(bound))
+        if bound[first] < which.clearance:
+            raise _Collides(f"the link collides: {names[first]} {gap_text(bound[first])}, below the clearance "
+                            f"{which.clearance * 1000:g} mm, at t = {t[mask][first]:.3f} s")
+        cutoff = float(np.nextafter(which.distances(q[mask][first:first + 1])[0][0], math.inf))
+        found, names = which.distances(q[mask], cutoff=cutoff)
+        k = int(np.argmin(found))
         if found[k] < best:
             best, pair = float(found[k]), names[k]
     return best, pair
-
-
-_EXACT_BEYOND = 10.0   # m: past this cutoff every distance is computed
