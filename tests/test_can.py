@@ -382,6 +382,19 @@ BROKEN_STREAMS = {
     "another first set point": lambda f, s: _replace_rpdo(f, s, 0, 12345),
     "a set point 3 increments off": lambda f, s: _replace_rpdo(f, s, 500, _rpdo_target(f, s, 500) + 3),
     "no NMT start": lambda f, s: [x for x in f if not (x.can_id == co.NMT and x.data[0] == co.NMT_START)],
+    "NMT start before the configuration": lambda f, s: [f[0], dataclasses.replace(f[17], t=0.0)] + f[1:17] + f[18:],
+    "no SYNC at all": lambda f, s: [x for x in f if x.can_id != co.SYNC],
+    "two SYNCs only": lambda f, s: f[:_sync_index(f, 2)],
+    "a tie, then time going back": (
+        lambda f, s: f[:5] + [dataclasses.replace(f[5], t=f[4].t)] + f[6:30] + [dataclasses.replace(f[30], t=f[29].t - 0.001)]
+        + f[31:]),
+    "a SYNC 1.5 us late": (
+        lambda f, s: [dataclasses.replace(x, t=x.t + 1.5e-6) if i == _sync_index(f, 5) else x for i, x in enumerate(f)]),
+    "a SYNC 0.5 us late": (
+        lambda f, s: [dataclasses.replace(x, t=x.t + 0.5e-6) if i == _sync_index(f, 5) else x for i, x in enumerate(f)]),
+    "another exponent of the period": lambda f, s: _sdo_set(f, s, (0x60C2, 2), -4, 1),
+    "another cell's software limit": lambda f, s: _sdo_set(f, s, (0x607D, 2), s.max_position + 1, 4),
+    "another following error window": lambda f, s: _sdo_set(f, s, (0x6065, 0), 7, 4),
     "an identifier of another stream": lambda f, s: f[:40] + [Frame(f[40].t, 0x123, b"\x00")] + f[40:],
 }
 
@@ -393,8 +406,16 @@ def test_every_problem_a_broken_stream_has_in_words(stream, name):
 
 
 EXPECTED_PROBLEMS = {
+    'NMT start before the configuration': [
+        'NMT start must come once, after the SDO configuration and before the first SYNC',
+    ],
     'RPDO1 left disabled': [
-        'configuration: 0x1400.1 RPDO1 COB-ID = 0x201 (enabled) missing or wrong (found 0x80000201)',
+        'configuration: 0x1400.1 RPDO1 communication is 0x80000201, expected 0x201',
+    ],
+    'a SYNC 0.5 us late': [
+    ],
+    'a SYNC 1.5 us late': [
+        'SYNC period not constant: cycle 5 is 4.002 ms (expected 4; 2 cycles off)',
     ],
     'a cycle without its RPDO': [
         'exactly one RPDO must follow every SYNC (cycle 3 has 0)',
@@ -421,6 +442,10 @@ EXPECTED_PROBLEMS = {
         "enabled cycle 280: set point 1467148 differs from the trajectory's 1267148 by 200000 increments "
         '(more than one; 1 cycles)',
     ],
+    'a tie, then time going back': [
+        'frame 30: time goes back from 0.040100 to 0.039100 s',
+        'SYNC period not constant: cycle 6 is -0.900 ms (expected 4; 2 cycles off)',
+    ],
     'an RPDO before the first SYNC': [
         'exactly one RPDO must follow every SYNC (before the first SYNC)',
     ],
@@ -431,6 +456,12 @@ EXPECTED_PROBLEMS = {
         "frame 40 at 0.064000 s: identifier 0x123 is not one of the stream's (NMT 0x000, SYNC 0x080, SDO "
         '0x601, RPDO1 0x201)',
     ],
+    "another cell's software limit": [
+        'configuration: 0x607D.2 software position limit is 94371841, expected 94371840',
+    ],
+    'another exponent of the period': [
+        'configuration: 0x60C2.2 interpolation period is -4, expected -3',
+    ],
     'another first set point': [
         'cycle 1: set point velocity 4422696000 increments/s is above the limit 31457280 (+1 increment per '
         'cycle) (1 cycles)',
@@ -438,11 +469,14 @@ EXPECTED_PROBLEMS = {
         'increments per cycle^2) (1 cycles)',
         "the first set point 12345 is not the trajectory's start 17703129 increments",
     ],
+    'another following error window': [
+        'configuration: 0x6065.0 following error window is 7, expected 40053',
+    ],
     'another interpolation period': [
-        'configuration: 0x60C2.1 interpolation period = 4 (ms, the cycle) missing or wrong (found 5)',
+        'configuration: 0x60C2.1 interpolation period is 5, expected 4',
     ],
     'another mode of operation': [
-        'configuration: 0x6060 modes of operation = 8 (CSP) missing or wrong (found 7)',
+        'configuration: 0x6060.0 modes of operation is 7, expected 8',
     ],
     'enabled again after the course': [
         'controlword sequence must be 0x06, 0x07, 0x0F (the course), 0x07, 0x06; found 0x06, 0x07, 0x0F, '
@@ -456,8 +490,11 @@ EXPECTED_PROBLEMS = {
     'no NMT start': [
         'NMT start must come once, after the SDO configuration and before the first SYNC',
     ],
+    'no SYNC at all': [
+        'fewer than 2 SYNC frames',
+    ],
     'no mode of operation': [
-        'configuration: 0x6060 modes of operation = 8 (CSP) missing or wrong (found nothing)',
+        'configuration: 0x6060.0 modes of operation is missing, expected 8',
     ],
     'one SYNC only': [
         'fewer than 2 SYNC frames',
@@ -474,6 +511,10 @@ EXPECTED_PROBLEMS = {
     'time going back': [
         'frame 30: time goes back from 0.040100 to 0.039100 s',
         'SYNC period not constant: cycle 6 is -0.900 ms (expected 4; 2 cycles off)',
+    ],
+    'two SYNCs only': [
+        'controlword sequence must be 0x06, 0x07, 0x0F (the course), 0x07, 0x06; found 0x06',
+        'the stream has 0 enabled cycles; the trajectory needs 947',
     ],
 }
 

@@ -6,11 +6,9 @@ import numpy as np
 
 from ..trajectory import Trajectory
 from . import cia402 as co
-from .stream import Frame, StreamSettings, setpoints
+from .stream import NAMES, Frame, StreamSettings, configuration, setpoints
 
 _MAX_LISTED = 5
-_SIGNED = {(co.MODES_OF_OPERATION, 0), (co.INTERPOLATION_PERIOD, 2), (co.SOFTWARE_LIMITS, 1),
-           (co.SOFTWARE_LIMITS, 2)}      # INTEGER8 and INTEGER32 objects; the others the stream writes unsigned
 
 
 def check_stream(frames: list[Frame], settings: StreamSettings, traj: Trajectory | None = None) -> list[str]:
@@ -43,6 +41,9 @@ def check_stream(frames: list[Frame], settings: StreamSettings, traj: Trajectory
     sdos = np.flatnonzero(ids == settings.sdo_id)
     if len(starts) != 1 or not (sdos.size and sdos.max() < starts[0] < first_sync):
         problems.append("NMT start must come once, after the SDO configuration and before the first SYNC")
+    # The configuration as the drive holds it after the downloads (the last one of each object wins),
+    # against the one the cell asks for (stream.configuration), object by object.
+    wanted = {(index, sub): (value, signed) for index, sub, value, _, signed in configuration(settings)}
     config = {}
     for k in sdos:
         try:
@@ -50,16 +51,13 @@ def check_stream(frames: list[Frame], settings: StreamSettings, traj: Trajectory
         except ValueError:
             problems.append(f"frame {k}: SDO request is not an expedited download")
             continue
-        config[(index, sub)] = int.from_bytes(data, "little", signed=(index, sub) in _SIGNED)
-    for key, want, name in (((co.MODES_OF_OPERATION, 0), co.CSP, "0x6060 modes of operation = 8 (CSP)"),
-                            ((co.INTERPOLATION_PERIOD, 1), int(round(settings.cycle * 1000)),
-                             f"0x60C2.1 interpolation period = {settings.cycle * 1000:g} (ms, the cycle)"),
-                            ((co.RPDO1_COMMUNICATION, 1), settings.rpdo_id,
-                             f"0x1400.1 RPDO1 COB-ID = 0x{settings.rpdo_id:X} (enabled)")):
-        found = config.get(key)
+        config[(index, sub)] = int.from_bytes(data, "little", signed=wanted.get((index, sub), (0, False))[1])
+    for (index, sub), (want, _) in wanted.items():
+        found = config.get((index, sub))
         if found != want:
-            shown = "nothing" if found is None else f"0x{found:X}" if key[0] == co.RPDO1_COMMUNICATION else found
-            problems.append(f"configuration: {name} missing or wrong (found {shown})")
+            shown = (lambda v: f"0x{v:X}") if index == co.RPDO1_COMMUNICATION and sub == 1 else str
+            problems.append(f"configuration: 0x{index:04X}.{sub} {NAMES[index]} is "
+                            f"{'missing' if found is None else shown(found)}, expected {shown(want)}")
 
     sync = np.flatnonzero(ids == co.SYNC)
     rpdo = np.flatnonzero(ids == settings.rpdo_id)

@@ -128,12 +128,23 @@ def setpoints(traj: Trajectory, settings: StreamSettings) -> tuple[np.ndarray, n
     return t, np.round(e1 * settings.increments_per_rad).astype(np.int64)
 
 
-def build_stream(traj: Trajectory, settings: StreamSettings) -> tuple[list[Frame], np.ndarray]:
-    """Every frame of the stream, in order, and the set points (increments) the course cycles carry."""
-    n, cycle = settings.node_id, settings.cycle
-    t_course, target = setpoints(traj, settings)
-    frames: list[Frame] = [Frame(0.0, co.NMT, bytes([co.NMT_PRE_OPERATIONAL, n]))]
-    config = [
+NAMES = {co.RPDO1_COMMUNICATION: "RPDO1 communication", co.RPDO1_MAPPING: "RPDO1 mapping",
+         co.MODES_OF_OPERATION: "modes of operation", co.INTERPOLATION_PERIOD: "interpolation period",
+         co.SOFTWARE_LIMITS: "software position limit", co.MAX_VELOCITY: "max profile velocity",
+         co.MAX_ACCELERATION: "max acceleration", co.MAX_DECELERATION: "max deceleration",
+         co.FOLLOWING_ERROR_WINDOW: "following error window"}
+
+
+def configuration(settings: StreamSettings) -> list[tuple[int, int, int, int, bool]]:
+    """The SDO downloads that configure the drive, in order: (index, subindex, value, bytes, signed).
+
+    RPDO1 disabled while it is mapped (COB-ID bit 31), synchronous (transmission type 1), mapped to the
+    controlword (16 bits) then the target position (32 bits), enabled; cyclic synchronous position; the
+    interpolation period (the cycle in ms, exponent -3); the software limits, max velocity,
+    acceleration, deceleration and following error window from the cell. INTEGER8/INTEGER32 objects are
+    signed (CiA 402), the others unsigned.
+    """
+    return [
         (co.RPDO1_COMMUNICATION, 1, 0x80000000 | settings.rpdo_id, 4, False),
         (co.RPDO1_COMMUNICATION, 2, 1, 1, False),
         (co.RPDO1_MAPPING, 0, 0, 1, False),
@@ -142,7 +153,7 @@ def build_stream(traj: Trajectory, settings: StreamSettings) -> tuple[list[Frame
         (co.RPDO1_MAPPING, 0, 2, 1, False),
         (co.RPDO1_COMMUNICATION, 1, settings.rpdo_id, 4, False),
         (co.MODES_OF_OPERATION, 0, co.CSP, 1, True),
-        (co.INTERPOLATION_PERIOD, 1, int(round(cycle * 1000)), 1, False),
+        (co.INTERPOLATION_PERIOD, 1, int(round(settings.cycle * 1000)), 1, False),
         (co.INTERPOLATION_PERIOD, 2, -3, 1, True),
         (co.SOFTWARE_LIMITS, 1, settings.min_position, 4, True),
         (co.SOFTWARE_LIMITS, 2, settings.max_position, 4, True),
@@ -151,6 +162,14 @@ def build_stream(traj: Trajectory, settings: StreamSettings) -> tuple[list[Frame
         (co.MAX_DECELERATION, 0, settings.max_acceleration, 4, False),
         (co.FOLLOWING_ERROR_WINDOW, 0, settings.following_window, 4, False),
     ]
+
+
+def build_stream(traj: Trajectory, settings: StreamSettings) -> tuple[list[Frame], np.ndarray]:
+    """Every frame of the stream, in order, and the set points (increments) the course cycles carry."""
+    n, cycle = settings.node_id, settings.cycle
+    t_course, target = setpoints(traj, settings)
+    frames: list[Frame] = [Frame(0.0, co.NMT, bytes([co.NMT_PRE_OPERATIONAL, n]))]
+    config = configuration(settings)
     t = 0.0
     for index, sub, value, size, signed in config:
         t += SDO_SPACING_S
