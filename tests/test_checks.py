@@ -369,21 +369,43 @@ def test_segment_extrema_of_a_cubic_whose_leading_coefficient_is_one():
     assert (hi[0, 0], lo[0, 0], t_worst[0, 0]) == (1.0, 0.5, 0.0)
 
 
-def test_segment_extrema_of_a_parabola():
-    """A quadratic piece (no cubic term): q = (u - 0.25)^2 from u = 0 to 1 has its minimum 0 at u = 0.25."""
-    from scipy.interpolate import PPoly
+class _Pieces(Trajectory):
+    """A trajectory whose motion is given piece by piece (coefficients c0..c3 of tau^3..1 per segment, on
+    A1; A2 and E1 still), for pieces a clamped spline through knots cannot make exactly."""
 
+    coefficients: tuple = ()
+
+    def spline(self):
+        from scipy.interpolate import PPoly
+
+        c = np.zeros((4, len(self.t) - 1, 3))
+        c[:, :, 0] = np.array(self.coefficients).T
+        return PPoly(c, self.t)
+
+
+def _pieces(t, coefficients) -> Trajectory:
+    traj = _Pieces(("A1", "A2", "E1"), np.asarray(t, dtype=float), np.full(len(t), -1), np.zeros((len(t), 3)))
+    object.__setattr__(traj, "coefficients", tuple(coefficients))
+    return traj
+
+
+def test_segment_extrema_of_pieces_a_spline_does_not_make():
+    """A parabola (no cubic term): (tau - 0.25)^2 on [0, 1] has its minimum 0 at 0.25. Cubics whose velocity
+    3 c0 tau^2 + ... has a leading coefficient of exactly 1 (c0 = 1/3): on [0, 3], (tau - 0.5)(tau - 2) for a
+    velocity has its minimum -1/3 at tau = 2 (the larger root); on [0, 2], (tau - 1)(tau - 2) has its maximum
+    5/6 at tau = 1 (the smaller root)."""
     from fiberpost.check import segment_extrema
 
-    class Parabola(Trajectory):
-        def spline(self):
-            c = np.zeros((4, 1, 3))
-            c[:, 0, 0] = [0.0, 1.0, -0.5, 0.0625]            # u^2 - u / 2 + 1 / 16
-            return PPoly(c, self.t)
-
-    traj = Parabola(("A1", "A2", "E1"), np.array([0.0, 1.0]), np.full(2, -1), np.zeros((2, 3)))
-    hi, lo, t_worst = segment_extrema(traj)["position"]
+    hi, lo, t_worst = segment_extrema(_pieces([0.0, 1.0], [(0.0, 1.0, -0.5, 0.0625)]))["position"]
     assert (hi[0, 0], lo[0, 0], t_worst[0, 0]) == (0.5625, 0.0, 1.0)
+    third = 1.0 / 3.0
+    assert 3 * third == 1.0
+    hi, lo, t_worst = segment_extrema(_pieces([0.0, 3.0, 5.0], [(third, -1.25, 1.0, 0.0),
+                                                                (third, -1.5, 2.0, 0.0)]))["position"]
+    assert lo[0, 0] == pytest.approx(-1.0 / 3.0, abs=1e-12) and t_worst[0, 0] == pytest.approx(3.0, abs=1e-12)
+    assert hi[0, 0] == pytest.approx(0.75, abs=1e-12)
+    assert hi[1, 0] == pytest.approx(5.0 / 6.0, abs=1e-12) and t_worst[1, 0] == pytest.approx(4.0, abs=1e-12)
+    assert lo[1, 0] == 0.0
 
 
 def test_reached_points_are_the_origins_of_the_reached_frames(planar):
