@@ -395,6 +395,8 @@ BROKEN_STREAMS = {
     "another exponent of the period": lambda f, s: _sdo_set(f, s, (0x60C2, 2), -4, 1),
     "another cell's software limit": lambda f, s: _sdo_set(f, s, (0x607D, 2), s.max_position + 1, 4),
     "another following error window": lambda f, s: _sdo_set(f, s, (0x6065, 0), 7, 4),
+    "an object the stream does not configure": (
+        lambda f, s: f[:9] + [dataclasses.replace(f[9], data=co.sdo_download(0x6081, 0, 1000, 4, False))] + f[9:]),
     "an identifier of another stream": lambda f, s: f[:40] + [Frame(f[40].t, 0x123, b"\x00")] + f[40:],
 }
 
@@ -406,6 +408,9 @@ def test_every_problem_a_broken_stream_has_in_words(stream, name):
 
 
 EXPECTED_PROBLEMS = {
+    'an object the stream does not configure': [
+        'frame 9: SDO download to 0x6081.0, an object the stream does not configure',
+    ],
     'NMT start before the configuration': [
         'NMT start must come once, after the SDO configuration and before the first SYNC',
     ],

@@ -51,7 +51,11 @@ def check_stream(frames: list[Frame], settings: StreamSettings, traj: Trajectory
         except ValueError:
             problems.append(f"frame {k}: SDO request is not an expedited download")
             continue
-        config[(index, sub)] = int.from_bytes(data, "little", signed=wanted.get((index, sub), (0, False))[1])
+        if (index, sub) not in wanted:
+            problems.append(f"frame {k}: SDO download to 0x{index:04X}.{sub}, an object the stream does not "
+                            "configure")
+            continue
+        config[(index, sub)] = int.from_bytes(data, "little", signed=wanted[(index, sub)][1])
     for (index, sub), (want, _) in wanted.items():
         found = config.get((index, sub))
         if found != want:
