@@ -9,7 +9,8 @@ collision-aware through the API (fiberpost.ply.plan_ply: the courses on
 imports and the writing). Printed: the planning wall per stage; laying,
 linking and the ply's motion; each link against its lower bound (mean and
 worst ratio); laying against the same courses planned one by one (the
-courses as plan_courses returns them, before the variants are chosen).
+courses as plan_courses returns them, before the variants are chosen); every link through
+``fiberpost check --link``'s check (fiberpost.check.check_link).
 
 ``--identity`` plans the ply again with --jobs 1 and on a local Dask cluster
 (2 workers) and compares the trajectories, the KRL program and the summary
@@ -73,6 +74,11 @@ def main(count: int, jobs: int, identity: bool) -> None:
     turned = sum(any(c["turns"]) for c in s["per_course"])
     print(f"laying {laying:.3f} s against {alone:.3f} s planned one by one ({100 * (laying / alone - 1):+.3f} %); "
           f"{flipped} courses run with the wrist flipped, {turned} turned by whole turns")
+    from fiberpost.check import check_link
+
+    t0 = time.perf_counter()
+    passed = sum(check_link(link.trajectory, cell).ok for link in result.links)
+    print(f"check --link: {passed} of {len(result.links)} links pass ({time.perf_counter() - t0:.1f} s)", flush=True)
     if identity:
         reference = _files(cell, result)
         again = plan_ply(cell, ply, PlanOptions(), jobs=1)

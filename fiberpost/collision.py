@@ -137,27 +137,43 @@ def _body(name: str, carrier: str, local: np.ndarray, shape: str, size: dict) ->
     return Body(name, carrier, local, geo, center, radius, shape, size, capsule)
 
 
+def _numbers(element, attribute: str, count: int, where: str, default: str | None = None,
+             positive: bool = False) -> np.ndarray:
+    """The ``count`` finite numbers of an attribute of a URDF element (positive ones where asked); CellError
+    naming the link, the element, the attribute and its text otherwise."""
+    text = element.get(attribute, default)
+    try:
+        values = np.array([float(v) for v in (text or "").split()])
+    except ValueError:
+        values = np.zeros(0)
+    if values.shape != (count,) or not np.all(np.isfinite(values)) or (positive and np.any(values <= 0)):
+        raise CellError(f"{where}: <{element.tag} {attribute}> must be {count} finite{' positive' if positive else ''} "
+                        f"number(s), got {text!r}")
+    return values
+
+
 def _urdf_bodies(cell: Cell) -> list[Body]:
     bodies = []
     root = ET.parse(cell.urdf).getroot()
     for link in root.findall("link"):
         for n, collision in enumerate(link.findall("collision")):
+            where = f"{cell.urdf}: link {link.get('name')}"
             origin = collision.find("origin")
-            xyz = np.array([float(v) for v in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split()])
-            rpy = [float(v) for v in (origin.get("rpy", "0 0 0") if origin is not None else "0 0 0").split()]
+            xyz = np.zeros(3) if origin is None else _numbers(origin, "xyz", 3, where, "0 0 0")
+            rpy = np.zeros(3) if origin is None else _numbers(origin, "rpy", 3, where, "0 0 0")
             local = transform(rot_z(rpy[2]) @ rot_y(rpy[1]) @ rot_x(rpy[0]), xyz)
             geometry = collision.find("geometry")
             shape = geometry[0] if geometry is not None and len(geometry) else None
             if shape is None:
                 continue
             name = f"{link.get('name')}" + (f"#{n}" if n else "")
-            where = f"{cell.urdf}: link {link.get('name')}"
             if shape.tag == "cylinder":
-                size = {"radius": float(shape.get("radius")), "length": float(shape.get("length"))}
+                size = {"radius": float(_numbers(shape, "radius", 1, where, positive=True)[0]),
+                        "length": float(_numbers(shape, "length", 1, where, positive=True)[0])}
             elif shape.tag == "sphere":
-                size = {"radius": float(shape.get("radius"))}
+                size = {"radius": float(_numbers(shape, "radius", 1, where, positive=True)[0])}
             elif shape.tag == "box":
-                size = {"size": np.array([float(v) for v in shape.get("size").split()])}
+                size = {"size": _numbers(shape, "size", 3, where, positive=True)}
             elif shape.tag == "mesh":
                 filename = shape.get("filename", "")
                 if "://" in filename:

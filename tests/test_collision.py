@@ -412,3 +412,26 @@ def test_malformed_collision_input_names_the_key(tmp_path, cell_copy, kr210):
     cell = load_cell(cell_copy("kr210-mandrel", {bundled: f'urdf = "{(tmp_path / "robot.urdf").as_posix()}"'}))
     with pytest.raises(CellError, match=r"link link_5: mesh 'w.stl': scale must be three positive numbers"):
         scene_for(cell)
+
+
+@pytest.mark.parametrize("old, new, expected", [
+    ('<sphere radius="0.13"/>', '<sphere radius="nan"/>', "<sphere radius> must be 1 finite positive number(s), got 'nan'"),
+    ('<sphere radius="0.13"/>', '<sphere radius="-0.1"/>', "<sphere radius> must be 1 finite positive number(s), got '-0.1'"),
+    ('<sphere radius="0.13"/>', '<sphere/>', "<sphere radius> must be 1 finite positive number(s), got None"),
+    ('<sphere radius="0.13"/>', '<box size="0.1 0.1"/>', "<box size> must be 3 finite positive number(s), got '0.1 0.1'"),
+    ('<sphere radius="0.13"/>', '<cylinder radius="0.1" length="x"/>',
+     "<cylinder length> must be 1 finite positive number(s), got 'x'"),
+])
+def test_malformed_urdf_collision_geometry_names_the_link_and_attribute(tmp_path, cell_copy, kr210, old, new, expected):
+    """What the fuzzing of URDF files found: a collision element's numbers that do not parse, are not finite or
+    are missing give one CellError naming the file, the link and the attribute (not a ValueError)."""
+    from fiberpost.errors import CellError
+
+    urdf = Path(kr210.urdf).read_text()
+    assert old in urdf
+    (tmp_path / "robot.urdf").write_text(urdf.replace(old, new, 1))
+    bundled = f'urdf = "{Path(kr210.urdf).parent.as_posix()}/{Path(kr210.urdf).name}"'
+    cell = load_cell(cell_copy("kr210-mandrel", {bundled: f'urdf = "{(tmp_path / "robot.urdf").as_posix()}"'}))
+    with pytest.raises(CellError) as err:
+        scene_for(cell)
+    assert str(err.value) == f"{tmp_path / 'robot.urdf'}: link link_5: {expected}"
