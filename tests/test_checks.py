@@ -609,3 +609,168 @@ EXPECTED_LINK = {
              "2.587 s)"),
     "ball": ("collision clearance: head / ball in contact at t = 1.357 s, below 10 mm",),
 }
+
+
+# More of the check's branches, each found by a mutant that outlived the tests above.
+
+def test_a_tolerance_widens_the_count_of_segments_too(planar):
+    run = _planar_run(planar, [0, 1, 2, 3], [0, 100, 171, 100])
+    free = dataclasses.replace(planar, limits=tuple(dataclasses.replace(lim, min=-np.pi, max=np.pi)
+                                                    for lim in planar.limits))
+    assert check_trajectory(run, free, None, tolerance=0.25, collision=False).violations == TOLERANT["segments"]
+
+
+def test_the_tcp_speed_and_a_task_fault_are_both_reported(kr210, helix, snapshot):
+    speed = check_trajectory(snapshot, kr210, None, collision=False).tcp_speed_max
+    slow = dataclasses.replace(kr210, layup_speed=0.995 * speed)
+    # A task without a CAM feed: the lay-up speed is checked once, not again as a feed.
+    assert check_trajectory(snapshot, slow, helix, collision=False).violations == (
+        "TCP speed: 499.49 mm/s > lay-up speed 496.99 mm/s at t = 2.562 s",)
+    assert check_trajectory(snapshot, dataclasses.replace(kr210, layup_speed=0.99 * speed), None, tolerance=0.001,
+                            collision=False).violations == TOLERANT["layup"]
+    q = snapshot.q.copy()
+    q[0, 0] += math.radians(0.02)                     # the row at frame 0 off its frame by about 0.6 mm
+    moved = Trajectory(snapshot.axes, snapshot.t, snapshot.task_index, q)
+    assert check_trajectory(moved, slow, helix, collision=False).violations == TOLERANT["two"]
+
+
+def test_the_tcp_speed_is_measured_up_to_the_end(kr210):
+    """One rest-to-rest segment: the TCP speed's peak (at mid-time) against finite differences of the TCP."""
+    from fiberpost.check import reached_points
+
+    q = np.zeros((2, 7))
+    q[:, 1], q[:, 2], q[:, 4] = np.radians(-90.0), np.radians(90.0), np.radians(45.0)
+    q[1, 0] = np.radians(2.0)
+    traj = Trajectory(kr210.axes, np.array([0.0, 1.0]), np.full(2, -1), q)
+    t = np.linspace(0.0, 1.0, 100001)
+    p = reached_points(kr210, traj.spline()(t))
+    expected = np.max(np.linalg.norm(np.diff(p, axis=0), axis=-1) / np.diff(t))
+    found = check_trajectory(traj, dataclasses.replace(kr210, layup_speed=10.0), None, collision=False)
+    assert found.tcp_speed_max == pytest.approx(expected, rel=1e-6)
+
+
+def test_a_course_of_two_frames(planar):
+    """The fewest task rows a trajectory can have: two, at its two knots."""
+    q = np.zeros((2, 3))
+    q[:, 0], q[:, 1] = 0.3, 1.0
+    q[1, 0] += 0.001                                              # the TCP moves about 1.3 mm
+    frames = reached_frames(planar, q)
+    task = Task("two", None, frames, position_only=True)
+    traj = Trajectory(planar.axes, np.array([0.0, 1.0]), np.array([0, 1]), q)
+    assert check_trajectory(traj, planar, task, collision=False).ok
+    # A planar course is checked in its plane: the frames 1 m above it pass too.
+    lifted = frames.copy()
+    lifted[:, 2, 3] += 1.0
+    assert check_trajectory(traj, planar, Task("lifted", None, lifted, position_only=True), collision=False).ok
+    # ... and its rows off their frames in the plane are caught, wherever the frames are.
+    shifted = frames.copy()
+    shifted[:, 0, 3] += 0.5
+    assert check_trajectory(traj, planar, Task("off", None, shifted, position_only=True),
+                            collision=False).violations[0] == (
+        "task rows off their frames in position by more than 0.01 mm: 2 row(s), first frame 0 by 500.0000 mm")
+
+
+def test_the_first_knot_must_be_a_task_row(kr210, helix, snapshot):
+    index = snapshot.task_index.copy()
+    index[0], index[1] = -1, 0                                   # knot 1 named frame 0, frame 1 named by none
+    broken = Trajectory(snapshot.axes, snapshot.t, index, snapshot.q)
+    assert check_trajectory(broken, kr210, helix, collision=False).violations == (
+        "the first knot must stand at task frame 0 and the last at task frame 99 (task_index -1 and 99)",)
+
+
+def test_a_frame_given_twice_passes(kr210, helix, snapshot):
+    """Two equal consecutive frames are passed at the same time: a tie, not frames out of order."""
+    task, traj = _with_frames(helix, snapshot, 50, helix.frames[50:51])
+    assert check_trajectory(traj, kr210, task, collision=False).ok
+
+
+def test_an_orientation_tolerance_widened(kr210, helix, snapshot):
+    frames = _between(kr210, snapshot, 50, [0.5])
+    frames[0, :3, :3] = frames[0, :3, :3] @ rot_z(math.radians(0.2))
+    task, traj = _with_frames(helix, snapshot, 50, frames)
+    assert check_trajectory(traj, kr210, task, tolerance=0.5, collision=False).violations == TOLERANT["orientation"]
+
+
+def test_the_cam_feed_on_the_last_segment_with_a_tolerance(kr210, helix, snapshot):
+    feed = np.full(len(helix) - 1, np.inf)
+    feed[-1] = 0.1
+    result = check_trajectory(snapshot, kr210, dataclasses.replace(helix, feed=feed), tolerance=0.1,
+                              collision=False)
+    assert result.violations == TOLERANT["last feed"]
+
+
+def test_the_worst_feed_violation_is_the_largest_ratio(kr210, helix, snapshot):
+    speed = check_trajectory(snapshot, kr210, helix, collision=False).tcp_speed_max
+    feed = np.full(len(helix) - 1, np.inf)
+    feed[20:30] = 0.3 * speed                      # three times too fast, where it is slow
+    feed[60:70] = 0.95 * speed                     # a little too fast, where the product speed x feed is larger
+    result = check_trajectory(snapshot, kr210, dataclasses.replace(helix, feed=feed), collision=False)
+    assert result.violations == TOLERANT["ratio"]
+
+
+def test_pass_course_without_a_spline_and_passing_is_frozen(kr210, helix, snapshot):
+    from fiberpost.check import dense_times, pass_course
+
+    t = dense_times(snapshot, 0.01)
+    q = snapshot.spline()(t)
+    own = pass_course(kr210, helix, snapshot, t, q)
+    given = pass_course(kr210, helix, snapshot, t, q, snapshot.spline())
+    assert np.array_equal(own.frame_angle, given.frame_angle) and np.array_equal(own.frame_time, given.frame_time)
+    assert hash(own) != hash(given)                            # identity, not array comparison
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        own.t = t
+
+
+def test_half_a_turn_whose_cosine_rounds_below_minus_one():
+    from fiberpost.check import frame_errors
+
+    rng = np.random.default_rng(1)
+    for _ in range(100000):
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        half = 2 * np.outer(axis, axis) - np.eye(3)
+        if (np.trace(half) - 1) / 2 < -1:
+            break
+    else:
+        pytest.fail("no rotation whose cosine rounds below -1 found")
+    want = np.eye(4)[None]
+    turned = want.copy()
+    turned[0, :3, :3] = half
+    angle = frame_errors(Task("t", None, want, position_only=False), turned, want)[1][0]
+    assert angle == pytest.approx(math.pi, abs=1e-7)
+
+
+def test_frame_errors_are_differences(kr210):
+    from fiberpost.check import frame_errors
+
+    want = np.tile(np.eye(4), (2, 1, 1))
+    want[:, :3, 3] = [[1.0, 2.0, 3.0], [-1.0, 0.5, 2.0]]
+    reached = want.copy()
+    reached[:, :3, 3] += [[0.003, 0.004, 0.0], [0.0, 0.0, 0.002]]
+    assert np.allclose(frame_errors(Task("p", None, want, True), reached, want)[0], [0.005, 0.0], atol=1e-12)
+    assert np.allclose(frame_errors(Task("s", None, want, False), reached, want)[0], [0.005, 0.002], atol=1e-12)
+
+
+def test_a_planar_course_as_planned_passes(planar, ellipse):
+    from fiberpost.planning.planner import plan
+
+    traj = plan(planar, ellipse, with_baselines=False).trajectory
+    result = check_trajectory(traj, planar, ellipse, collision=False)
+    assert result.ok and result.task_error[1] == 0.0 and 0.0 < result.path_deviation_max <= planar.path_tolerance
+
+
+TOLERANT: dict[str, tuple[str, ...]] = {
+    "segments": ("A1 velocity: 140.476 deg/s > limit 112.500 at t = 0.861 s (2 segments between 0.000 and "
+                 "2.000 s)",),
+    "layup": ("TCP speed: 499.49 mm/s > lay-up speed 494.99 mm/s at t = 2.562 s",),
+    "two": ("TCP speed: 499.49 mm/s > lay-up speed 496.99 mm/s at t = 2.562 s",
+            "task rows off their frames in position by more than 0.01 mm: 1 row(s), first frame 0 by 0.5825 mm",
+            "task rows off their frames in orientation by more than 0.01 deg: 1 row(s), first frame 0 by 0.0200 deg",
+            "task frames off the TCP path: 1 frame(s) farther than the path tolerance 0.1000 mm, worst frame 0 by "
+            "0.3315 mm (nearest at t = 0.027 s)",
+            "path deviation: 0.5825 mm > path tolerance 0.1000 mm at t = 0.000 s (course segment 0)"),
+    "orientation": ("task frame orientation: 1 frame(s) with the head more than 0.1500 deg off at the nearest "
+                    "point, worst frame 51 by 0.2000 deg",),
+    "last feed": ("TCP speed: 176.12 mm/s > CAM feed 110.00 mm/s of course segment 98 at t = 3.121 s",),
+    "ratio": ("TCP speed: 499.48 mm/s > CAM feed 149.85 mm/s of course segment 26 at t = 0.983 s",),
+}
