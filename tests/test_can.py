@@ -395,6 +395,12 @@ BROKEN_STREAMS = {
     "another exponent of the period": lambda f, s: _sdo_set(f, s, (0x60C2, 2), -4, 1),
     "another cell's software limit": lambda f, s: _sdo_set(f, s, (0x607D, 2), s.max_position + 1, 4),
     "another following error window": lambda f, s: _sdo_set(f, s, (0x6065, 0), 7, 4),
+    "a set point 1 increment off (rounding)": lambda f, s: _replace_rpdo(f, s, 500, _rpdo_target(f, s, 500) + 1),
+    "a set point 2 increments off": lambda f, s: _replace_rpdo(f, s, 500, _rpdo_target(f, s, 500) - 2),
+    "another RPDO1 mapping": lambda f, s: _sdo_set(f, s, (0x1600, 2), 0x607A0010, 4),
+    "another max velocity": lambda f, s: _sdo_set(f, s, (0x607F, 0), s.max_velocity + 1, 4),
+    "another max acceleration": lambda f, s: _sdo_set(f, s, (0x60C5, 0), s.max_acceleration - 1, 4),
+    "another max deceleration": lambda f, s: _sdo_set(f, s, (0x60C6, 0), 1, 4),
     "an object the stream does not configure": (
         lambda f, s: f[:9] + [dataclasses.replace(f[9], data=co.sdo_download(0x6081, 0, 1000, 4, False))] + f[9:]),
     "an identifier of another stream": lambda f, s: f[:40] + [Frame(f[40].t, 0x123, b"\x00")] + f[40:],
@@ -408,9 +414,6 @@ def test_every_problem_a_broken_stream_has_in_words(stream, name):
 
 
 EXPECTED_PROBLEMS = {
-    'an object the stream does not configure': [
-        'frame 9: SDO download to 0x6081.0, an object the stream does not configure',
-    ],
     'NMT start before the configuration': [
         'NMT start must come once, after the SDO configuration and before the first SYNC',
     ],
@@ -424,6 +427,12 @@ EXPECTED_PROBLEMS = {
     ],
     'a cycle without its RPDO': [
         'exactly one RPDO must follow every SYNC (cycle 3 has 0)',
+    ],
+    'a set point 1 increment off (rounding)': [
+    ],
+    'a set point 2 increments off': [
+        "enabled cycle 480: set point -21146381 differs from the trajectory's -21146379 by 2 increments "
+        '(more than one; 1 cycles)',
     ],
     'a set point 3 increments off': [
         "enabled cycle 480: set point -21146376 differs from the trajectory's -21146379 by 3 increments "
@@ -461,6 +470,12 @@ EXPECTED_PROBLEMS = {
         "frame 40 at 0.064000 s: identifier 0x123 is not one of the stream's (NMT 0x000, SYNC 0x080, SDO "
         '0x601, RPDO1 0x201)',
     ],
+    'an object the stream does not configure': [
+        'frame 9: SDO download to 0x6081.0, an object the stream does not configure',
+    ],
+    'another RPDO1 mapping': [
+        'configuration: 0x1600.2 RPDO1 mapping is 0x607A0010, expected 0x607A0020',
+    ],
     "another cell's software limit": [
         'configuration: 0x607D.2 software position limit is 94371841, expected 94371840',
     ],
@@ -479,6 +494,15 @@ EXPECTED_PROBLEMS = {
     ],
     'another interpolation period': [
         'configuration: 0x60C2.1 interpolation period is 5, expected 4',
+    ],
+    'another max acceleration': [
+        'configuration: 0x60C5.0 max acceleration is 41943039, expected 41943040',
+    ],
+    'another max deceleration': [
+        'configuration: 0x60C6.0 max deceleration is 1, expected 41943040',
+    ],
+    'another max velocity': [
+        'configuration: 0x607F.0 max profile velocity is 31457281, expected 31457280',
     ],
     'another mode of operation': [
         'configuration: 0x6060.0 modes of operation is 7, expected 8',
@@ -553,3 +577,71 @@ def test_a_stream_shorter_than_its_trajectory(stream):
     traj, settings, frames, _ = stream
     longer = Trajectory(traj.axes, traj.t * 1.5, traj.task_index, traj.q)
     assert check_stream(frames, settings, longer) == ["the stream has 957 enabled cycles; the trajectory needs 1357"]
+
+
+def test_a_stream_with_no_waiting_cycle_is_not_short(stream):
+    """A trajectory 10 cycles longer than the stream's (the enabled cycles before the course): the stream has as
+    many enabled cycles as the trajectory needs, so it is compared set point by set point, not called short."""
+    traj, settings, frames, _ = stream
+    longer = Trajectory(traj.axes, traj.t * (traj.duration + 10 * settings.cycle) / traj.duration, traj.task_index,
+                        traj.q)
+    problems = check_stream(frames, settings, longer)
+    assert problems and not any(p.startswith("the stream has") for p in problems)
+    assert problems[0].startswith("enabled cycle 0: set point ")
+
+
+def test_settings_types_and_defaults():
+    import typing
+
+    from fiberpost.canbus.stream import StreamSettings
+
+    s = StreamSettings(2, 0.004, 1.0, -100, 100, 1000, 62500, 1)
+    assert (s.rpdo_cob_id, s.rpdo_id, s.sdo_id) == (None, 0x202, 0x602)
+    assert typing.get_type_hints(StreamSettings)["rpdo_cob_id"] == typing.Optional[int]
+
+
+def test_the_configuration_of_other_drives(kr210):
+    """Node 2 (an even RPDO1 COB-ID), a 255 ms cycle (0x60C2.1 = 255, UNSIGNED8), E1 only below zero (both
+    software limits negative, INTEGER32) and a following window past 2^31 (UNSIGNED32): each written as its
+    type says."""
+    traj = Trajectory(kr210.axes, np.array([0.0, 0.1]), np.array([0, 1]), np.zeros((2, 7)))
+    below = _e1(kr210, min=np.radians(-270.0), max=np.radians(-10.0))
+    traj_below = Trajectory(kr210.axes, traj.t, traj.task_index, np.full((2, 7), np.radians(-20.0)))
+    s = settings_for(below, node_id=2, cycle_ms=255)
+    frames, _ = build_stream(traj_below, s)
+    downloads = [co.parse_sdo_download(f.data) for f in frames if f.can_id == 0x602]
+    assert downloads[0] == (0x1400, 1, (0x80000202).to_bytes(4, "little"))        # RPDO1 off while mapped
+    raw = {(i, sub): data for i, sub, data in downloads}
+    assert raw[(0x60C2, 1)] == bytes([255])
+    assert s.max_position < 0
+    assert raw[(0x607D, 1)] == s.min_position.to_bytes(4, "little", signed=True)
+    assert raw[(0x607D, 2)] == s.max_position.to_bytes(4, "little", signed=True)
+    assert check_stream(frames, s, traj_below) == []
+    wide = _drive(_e1(kr210, min=np.radians(-30.0), max=np.radians(30.0)), encoder_counts=2**24, gear_ratio=716.0,
+                  max_tcp_deviation_mm=330.0)
+    s = settings_for(wide)
+    assert 2**31 <= s.following_window < 2**32
+    frames, _ = build_stream(traj, s)
+    raw = {(i, sub): data for i, sub, data in (co.parse_sdo_download(f.data) for f in frames if f.can_id == 0x601)}
+    assert raw[(0x6065, 0)] == s.following_window.to_bytes(4, "little")
+
+
+def test_figures_at_the_edges_of_their_types(kr210):
+    """INTEGER32 holds up to 2^31 - 1 and UNSIGNED32 up to 2^32 - 1: E1's range and velocity limit made to land
+    on those figures pass, one increment more is refused."""
+    per_rad = 1048576 * 120.0 / (2 * np.pi)
+    for top, ok in ((2**31 - 1, True), (2**31, False)):
+        cell = _e1(kr210, min=-(top + 0.5) / per_rad, max=(top + 0.5) / per_rad)
+        if ok:
+            assert settings_for(cell).max_position == top
+        else:
+            with pytest.raises(FiberpostError, match=f"E1's range is {top} increments, beyond INTEGER32"):
+                settings_for(cell)
+    small = _e1(kr210, min=-0.1, max=0.1)
+    for top, ok in ((2**32 - 1, True), (2**32, False)):
+        cell = _e1(small, velocity=(top + 0.5) / per_rad)
+        if ok:
+            assert settings_for(cell).max_velocity == top
+        else:
+            with pytest.raises(FiberpostError, match=f"E1's velocity limit is {top} increments/s, beyond UNSIGNED32"):
+                settings_for(cell)

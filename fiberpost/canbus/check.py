@@ -59,7 +59,8 @@ def check_stream(frames: list[Frame], settings: StreamSettings, traj: Trajectory
     for (index, sub), (want, _) in wanted.items():
         found = config.get((index, sub))
         if found != want:
-            shown = (lambda v: f"0x{v:X}") if index == co.RPDO1_COMMUNICATION and sub == 1 else str
+            identifier = (index, sub) == (co.RPDO1_COMMUNICATION, 1) or (index == co.RPDO1_MAPPING and sub >= 1)
+            shown = (lambda v: f"0x{v:X}") if identifier else str      # COB-IDs and mapping entries in hex
             problems.append(f"configuration: 0x{index:04X}.{sub} {NAMES[index]} is "
                             f"{'missing' if found is None else shown(found)}, expected {shown(want)}")
 
