@@ -398,6 +398,7 @@ BROKEN_STREAMS = {
     "a set point 1 increment off (rounding)": lambda f, s: _replace_rpdo(f, s, 500, _rpdo_target(f, s, 500) + 1),
     "a set point 2 increments off": lambda f, s: _replace_rpdo(f, s, 500, _rpdo_target(f, s, 500) - 2),
     "another RPDO1 mapping": lambda f, s: _sdo_set(f, s, (0x1600, 2), 0x607A0010, 4),
+    "another controlword mapping": lambda f, s: _sdo_set(f, s, (0x1600, 1), 0x60400008, 4),
     "another max velocity": lambda f, s: _sdo_set(f, s, (0x607F, 0), s.max_velocity + 1, 4),
     "another max acceleration": lambda f, s: _sdo_set(f, s, (0x60C5, 0), s.max_acceleration - 1, 4),
     "another max deceleration": lambda f, s: _sdo_set(f, s, (0x60C6, 0), 1, 4),
@@ -472,6 +473,9 @@ EXPECTED_PROBLEMS = {
     ],
     'an object the stream does not configure': [
         'frame 9: SDO download to 0x6081.0, an object the stream does not configure',
+    ],
+    'another controlword mapping': [
+        'configuration: 0x1600.1 RPDO1 mapping is 0x60400008, expected 0x60400010',
     ],
     'another RPDO1 mapping': [
         'configuration: 0x1600.2 RPDO1 mapping is 0x607A0010, expected 0x607A0020',

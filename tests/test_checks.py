@@ -558,12 +558,13 @@ def test_the_link_snapshot_passes_check_link(kr210, link):
 
 
 def test_a_link_that_leaves_or_meets_the_part_off_its_tool_axis(kr210, link):
-    from fiberpost.check import check_link
+    from fiberpost.check import check_link, lift_problems
 
     lifted = int(np.argmax(np.linalg.norm(reached_frames(kr210, link.q)[:, :3, 3]
                                           - reached_frames(kr210, link.q[:1])[0, :3, 3], axis=-1) > 0.01))
     leaves = _moved(link, slice(1, lifted), 0, math.radians(0.01))
     result = check_link(leaves, kr210, collision=False)
+    assert lift_problems(kr210, leaves) == list(EXPECTED_LINK["leaves"])       # the planner's call: no tolerance
     assert result.violations == EXPECTED_LINK["leaves"]
     meets = _moved(link, slice(-lifted, -1), 0, math.radians(0.01))
     result = check_link(meets, kr210, collision=False)
