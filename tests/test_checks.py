@@ -775,3 +775,22 @@ TOLERANT: dict[str, tuple[str, ...]] = {
     "last feed": ("TCP speed: 176.12 mm/s > CAM feed 110.00 mm/s of course segment 98 at t = 3.121 s",),
     "ratio": ("TCP speed: 499.48 mm/s > CAM feed 149.85 mm/s of course segment 26 at t = 0.983 s",),
 }
+
+
+def test_a_links_samples_keep_to_the_edge_bound(kr210, link):
+    """check --link's samples (fiberpost.check.link_samples): the first and the last included, no body point
+    moving more than the edge step between consecutive ones (the bound sum_j R_j |dq_j|), and the lift mask
+    exactly the samples within approach_mm of either end."""
+    from fiberpost.check import link_samples, reached_points
+    from fiberpost.collision import scene_for
+
+    scene = scene_for(kr210).off_the_part()
+    t, q, in_lift = link_samples(link, kr210, scene)
+    assert t[0] == link.t[0] and t[-1] == link.t[-1]
+    assert np.allclose(q, link.spline()(t), atol=1e-12)
+    moved = np.abs(np.diff(q, axis=0)) @ scene.motion_radius
+    assert moved.max() <= scene.edge_step + 1e-12
+    p = reached_points(kr210, q)
+    near = (np.linalg.norm(p - reached_points(kr210, link.q[:1])[0], axis=-1) < kr210.approach) | (
+        np.linalg.norm(p - reached_points(kr210, link.q[-1:])[0], axis=-1) < kr210.approach)
+    assert np.array_equal(in_lift, near) and in_lift[0] and in_lift[-1] and not in_lift.all()
