@@ -20,7 +20,8 @@ _ROBOT_KEYS = {"urdf", "flange", "joints", "ik", "base", "opw", "planar", "packa
 _OPW_KEYS = {"a1", "a2", "b", "c1", "c2", "c3", "c4", "offsets", "signs", "flange_rotation"}
 _TABLES: dict[str, set[str]] = {
     "robot": _ROBOT_KEYS,
-    "positioner": {"base", "axis", "a", "d", "drive"},
+    "positioner": {"base", "axis", "a", "d", "drive", "axes"},
+    "track": {"direction", "origin", "step_mm", "drive"},
     "tool": {"tcp", "task_alignment", "mass_kg", "cog", "inertia_kgm2"},
     "part": {"mount", "cam_frame", "shape", "radius", "length", "mesh", "mesh_units"},
     "planning": {"step_deg", "default_task", "singularity_margin_deg", "shoulder_margin_mm"},
@@ -39,8 +40,15 @@ _TABLES: dict[str, set[str]] = {
 _TOP_KEYS = {"name", "description", "limits", "collision", *_TABLES}
 _LIMIT_KEYS = {"min", "max", "velocity", "acceleration"}
 USABLE = {"range": (0.01, "deg"), "velocity": (0.01, 1e5, "deg/s"), "acceleration": (0.01, 1e7, "deg/s^2")}
+USABLE_LINEAR = {"range": (0.01, "mm"), "velocity": (0.01, 1e5, "mm/s"), "acceleration": (0.01, 1e7, "mm/s^2")}
 """The smallest and largest limits fiberpost plans with: a 1 degree move at the lowest takes 20 s; beyond the
-largest no axis moves, and the timing's numbers would lose their meaning."""
+largest no axis moves, and the timing's numbers would lose their meaning (``USABLE_LINEAR``: the same for a
+linear axis, in mm)."""
+MAX_REDUNDANT = 3
+"""The most redundant axes a cell may have (positioner axes and track together): the search's grid is their
+product (docs/planner.md)."""
+TRACK_STEP_MM = 10.0
+"""The track's grid step when [track] step_mm is not given."""
 SIGNALS = ("feed", "cut", "compaction", "sync", "running")
 """The process outputs the programs switch ([controller] signals): sync, optional, goes on right before the
 first timed block, so that a positioner drive streamed on CAN (``can --send``) starts with the robot (on a
@@ -68,6 +76,30 @@ class AxisLimit:
     max: float
     velocity: float
     acceleration: float
+
+
+@dataclass(frozen=True, eq=False)
+class PositionerAxis:
+    """One axis of the positioner: ``offset`` (4x4) from the frame before it (the positioner base for the
+    first axis, the previous axis's turning frame for the next) to the axis's frame, about whose ``axis`` ("x",
+    "y" or "z") it turns; the positioner's flange is the last axis's turning frame:
+    pos(q) = offset_1 R(q_1) offset_2 R(q_2) ... (the seed's one axis: Trans(a, 0, d) R_axis(q_p))."""
+
+    name: str
+    axis: str
+    offset: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class Track:
+    """A linear axis carrying the robot base: the base stands at Trans(origin + T1 * direction) 0T_RB in the
+    world (``direction`` a unit vector in the world, ``origin`` metres, ``step`` the grid step, metres)."""
+
+    name: str
+    direction: np.ndarray
+    origin: np.ndarray
+    step: float
+    drive: str = "controller"
 
 
 @dataclass(frozen=True)
@@ -208,15 +240,39 @@ class Cell:
     head: Head | None = None                      # the tows and cutter ([head]); None: feed and cut per course
     heater: Heater | None = None
     positioner_drive: str = "controller"          # POSITIONER_DRIVES: who drives the positioner
+    positioner_axes: tuple[PositionerAxis, ...] = ()   # E1 (, E2): every positioner axis, the first as above
+    track: Track | None = None                    # T1: a linear track carrying the robot base ([track])
 
     @property
     def axes(self) -> tuple[str, ...]:
-        """Axis names in the cell's order: A1..An of the robot, then E1."""
+        """Axis names in the cell's order: A1..An of the robot, the positioner's E1 (, E2), the track's T1."""
         return tuple(limit.name for limit in self.limits)
 
     @property
     def robot_dof(self) -> int:
         return len(self.joints)
+
+    @property
+    def redundant(self) -> tuple[str, ...]:
+        """The redundant axes, in the cell's order: the positioner's E1 (, E2), then the track's T1."""
+        return self.axes[self.robot_dof:]
+
+    @property
+    def multi_axis(self) -> bool:
+        """More than the seed's one redundant axis (a second positioner axis or a track)."""
+        return len(self.redundant) > 1
+
+    def linear(self) -> np.ndarray:
+        """Per axis, in the cell's order: True for a linear axis (the track: metres), False for a rotary one."""
+        return np.array([self.track is not None and name == self.track.name for name in self.axes])
+
+    def grid_steps(self, step: float | None = None, track_step: float | None = None) -> np.ndarray:
+        """The search's grid step of every redundant axis (SI): the positioner's (``step`` rad, default the
+        cell's) for E1 (, E2), the track's (``track_step`` m, default [track] step_mm) for T1."""
+        step = self.step if step is None else step
+        track = None if self.track is None else (self.track.step if track_step is None else track_step)
+        return np.array([track if self.track is not None and name == self.track.name else step
+                         for name in self.redundant])
 
     def limit_arrays(self) -> dict[str, np.ndarray]:
         """Per-axis arrays ``min``, ``max``, ``velocity``, ``acceleration`` in the axis order."""
@@ -365,12 +421,16 @@ def load_cell(path: str | Path, check_kinematics: bool = True, allow_to_fill: bo
     with found.step():
         robot = _parse_robot(r)
 
-    axis = None
+    positioner_axes = track = None
     with found.step():
-        pos = r.table("positioner")
-        axis = r.string(pos, "positioner", "axis")
-        if axis not in ("x", "y", "z"):
-            raise r.fail("[positioner] axis", f"must be \"x\", \"y\" or \"z\", got {axis!r}")
+        positioner_axes = _parse_positioner_axes(r, r.table("positioner"))
+    with found.step():
+        track = _parse_track(r)
+    redundant = [a.name for a in positioner_axes or ()] + ([track.name] if track else [])
+    with found.step():
+        if len(redundant) > MAX_REDUNDANT:
+            raise r.fail("[positioner] axes", f"{len(redundant)} redundant axes ({', '.join(redundant)}); fiberpost "
+                         f"searches over at most {MAX_REDUNDANT} (the grid is their product)")
 
     tool, part_table, part = {}, {}, None
     with found.step():
@@ -381,16 +441,17 @@ def load_cell(path: str | Path, check_kinematics: bool = True, allow_to_fill: bo
     limits = None
     with found.step():
         dof = len(robot.joints) if robot else sum(1 for key in r.table("limits") if re.fullmatch(r"A\d+", key))
-        limits = _parse_limits(r, dof, found)
+        limits = _parse_limits(r, dof, found, redundant or ["E1"], {track.name} if track else set())
 
     step = default_task = layup = None
     with found.step():
         planning = r.table("planning")
         step = r.number(planning, "planning", "step_deg", positive=True)
-        if limits:
-            e1 = limits[-1]
-            if math.radians(step) > e1.max - e1.min:
-                raise r.fail("[planning] step_deg", f"{step:g} is larger than the E1 range")
+        for limit in limits or ():
+            if limit.name.startswith("E") and math.radians(step) > limit.max - limit.min:
+                raise r.fail("[planning] step_deg", f"{step:g} is larger than the {limit.name} range")
+            if track is not None and limit.name == track.name and track.step > limit.max - limit.min:
+                raise r.fail("[track] step_mm", f"{track.step * 1000:g} is larger than the {limit.name} range")
     with found.step():
         planning = data.get("planning") if isinstance(data.get("planning"), dict) else {}
         default_task = planning.get("default_task")
@@ -411,9 +472,10 @@ def load_cell(path: str | Path, check_kinematics: bool = True, allow_to_fill: bo
     planning = data.get("planning") if isinstance(data.get("planning"), dict) else {}
     process = data.get("process") if isinstance(data.get("process"), dict) else {}
     tool = tool if isinstance(tool, dict) else {}
+    first = positioner_axes[0] if positioner_axes else None
     more(positioner_base=lambda: r.frame(pos, "positioner", "base"),
-         positioner_a=lambda: r.number(pos, "positioner", "a") / 1000.0,
-         positioner_d=lambda: r.number(pos, "positioner", "d") / 1000.0,
+         positioner_a=lambda: float(first.offset[0, 3]) if first is not None else 0.0,
+         positioner_d=lambda: float(first.offset[2, 3]) if first is not None else 0.0,
          tcp=lambda: r.frame(tool, "tool", "tcp", None),
          task_alignment=lambda: r.frame(tool, "tool", "task_alignment", None),
          tool_mass=lambda: r.number(tool, "tool", "mass_kg", 0.0, non_negative=True),
@@ -436,6 +498,11 @@ def load_cell(path: str | Path, check_kinematics: bool = True, allow_to_fill: bo
          heater=lambda: _parse_heater(r),
          payload=lambda: r.number(data.get("robot") if isinstance(data.get("robot"), dict) else {}, "robot",
                                   "payload_kg", None, positive=True))
+    with found.step():
+        if values.get("positioner_drive") == "canopen" and len(redundant) > 1:
+            raise r.fail("[positioner] drive", f"is \"canopen\" and the cell has {len(redundant)} redundant axes "
+                         f"({', '.join(redundant)}): a cell with several drives them all from the robot controller "
+                         "in this version (drive = \"controller\")")
     if found.problems:
         raise CellProblems(found.problems)
     cell = Cell(
@@ -449,7 +516,9 @@ def load_cell(path: str | Path, check_kinematics: bool = True, allow_to_fill: bo
         opw=robot.opw,
         planar=robot.planar,
         robot_base=robot.base,
-        positioner_axis=axis,
+        positioner_axis=positioner_axes[0].axis,
+        positioner_axes=positioner_axes,
+        track=track,
         part=part,
         limits=limits,
         step=math.radians(step),
@@ -470,6 +539,59 @@ def load_cell(path: str | Path, check_kinematics: bool = True, allow_to_fill: bo
         if found.problems:
             raise CellProblems(found.problems)
     return cell
+
+
+_AXIS_LETTERS = ("x", "y", "z")
+
+
+def _parse_positioner_axes(r: _Reader, pos: dict[str, Any]) -> tuple[PositionerAxis, ...]:
+    """The positioner's axes: the seed's one (``axis``, ``a``, ``d``: pos(q) = Trans(a, 0, d) R_axis(q)) or a
+    list ``[[positioner.axes]]`` of { axis, offset } (E1, E2, ... in that order, each turning about its axis
+    letter after its offset from the frame before it)."""
+    if "axes" not in pos:
+        axis = r.string(pos, "positioner", "axis")
+        if axis not in _AXIS_LETTERS:
+            raise r.fail("[positioner] axis", f"must be \"x\", \"y\" or \"z\", got {axis!r}")
+        offset = np.eye(4)
+        offset[0, 3] = r.number(pos, "positioner", "a") / 1000.0
+        offset[2, 3] = r.number(pos, "positioner", "d") / 1000.0
+        return (PositionerAxis("E1", axis, offset),)
+    both = sorted({"axis", "a", "d"} & set(pos))
+    if both:
+        raise r.fail("[positioner] axes", f"and {both[0]!r} are both given: give one axis by axis, a, d, or every "
+                     "axis in [[positioner.axes]] (axis, offset)")
+    entries = pos["axes"]
+    if not isinstance(entries, list) or not entries or not all(isinstance(e, dict) for e in entries):
+        raise r.fail("[positioner] axes", "must be a list of tables [[positioner.axes]] with axis and offset")
+    out = []
+    for i, entry in enumerate(entries):
+        name = f"E{i + 1}"
+        where = f"positioner.axes {name}"
+        r.known_keys(entry, where, {"axis", "offset"})
+        axis = r.string(entry, where, "axis")
+        if axis not in _AXIS_LETTERS:
+            raise r.fail(f"[{where}] axis", f"must be \"x\", \"y\" or \"z\", got {axis!r}")
+        out.append(PositionerAxis(name, axis, r.frame(entry, where, "offset", None)))
+    return tuple(out)
+
+
+def _parse_track(r: _Reader) -> Track | None:
+    """[track]: a linear axis T1 carrying the robot base along ``direction`` (world) from ``origin`` (mm),
+    searched at ``step_mm``."""
+    table = r.table("track", required=False)
+    if not table:
+        return None
+    direction = r.vector(r.get(table, "track", "direction"), "[track] direction", 3)
+    norm = float(np.linalg.norm(direction))
+    if norm < 1e-9:
+        raise r.fail("[track] direction", "must not be zero")
+    origin = r.vector(r.get(table, "track", "origin", [0, 0, 0]), "[track] origin", 3) / 1000.0
+    step = r.number(table, "track", "step_mm", TRACK_STEP_MM, positive=True) / 1000.0
+    drive = table.get("drive", "controller")
+    if drive != "controller":
+        raise r.fail("[track] drive", f"must be \"controller\" (the track is an external axis of the robot "
+                     f"controller; a track on its own drive is not supported yet), got {drive!r}")
+    return Track("T1", direction / norm, origin, step, drive)
 
 
 def _positioner_drive(r: _Reader, pos: dict[str, Any]) -> str:
@@ -830,23 +952,25 @@ URDF_ROUNDING = 0.01
 """deg and deg/s: how far a cell's limit may stand beyond its URDF's (the URDF's own rounding)."""
 
 
-def _parse_limits(r: _Reader, dof: int, found: _Problems | None = None) -> tuple[AxisLimit, ...] | None:
-    """[limits]: A1..An and E1, each { min, max, velocity, acceleration }; collecting, every axis on its own
-    (None when any of them has a problem)."""
+def _parse_limits(r: _Reader, dof: int, found: _Problems | None = None, redundant: list[str] = ["E1"],
+                  linear: set[str] = set()) -> tuple[AxisLimit, ...] | None:
+    """[limits]: A1..An and the redundant axes (E1 (, E2) in degrees, the track's T1 in mm), each { min, max,
+    velocity, acceleration }; collecting, every axis on its own (None when any of them has a problem)."""
     found = found or _Problems(False)
     table = r.table("limits")
-    axes = [f"A{i + 1}" for i in range(dof)] + ["E1"]
+    axes = [f"A{i + 1}" for i in range(dof)] + list(redundant)
     with found.step():
         r.known_keys(table, "limits", set(axes))
     out = []
     for axis in axes:
         with found.step():
-            out.append(_parse_axis(r, table, axis))
+            out.append(_parse_axis(r, table, axis, axis in linear))
     return tuple(out) if len(out) == len(axes) else None
 
 
-def _parse_axis(r: _Reader, table: dict[str, Any], axis: str) -> AxisLimit:
-    """One axis of [limits]."""
+def _parse_axis(r: _Reader, table: dict[str, Any], axis: str, linear: bool = False) -> AxisLimit:
+    """One axis of [limits]: degrees, or mm for a linear axis (``linear``); SI in the AxisLimit."""
+    usable = USABLE_LINEAR if linear else USABLE
     entry = table.get(axis)
     if not isinstance(entry, dict):
         raise r.fail(f"[limits] {axis}", "missing (needs { min, max, velocity, acceleration })")
@@ -855,17 +979,19 @@ def _parse_axis(r: _Reader, table: dict[str, Any], axis: str) -> AxisLimit:
     hi = r.number(entry, f"limits.{axis}", "max")
     if lo >= hi:
         raise r.fail(f"[limits] {axis}", f"min ({lo:g}) must be less than max ({hi:g})")
-    if hi - lo < USABLE["range"][0]:
-        raise r.fail(f"[limits] {axis}", f"range {hi - lo:g} deg is below {USABLE['range'][0]:g} deg, less "
-                                         "than any axis can move")
+    low_range, range_unit = usable["range"]
+    if hi - lo < low_range:
+        raise r.fail(f"[limits] {axis}", f"range {hi - lo:g} {range_unit} is below {low_range:g} {range_unit}, "
+                                         "less than any axis can move")
     vel = r.number(entry, f"limits.{axis}", "velocity", positive=True)
     acc = r.number(entry, f"limits.{axis}", "acceleration", positive=True)
     for key, value in (("velocity", vel), ("acceleration", acc)):
-        low, high, unit = USABLE[key]
+        low, high, unit = usable[key]
         if not low <= value <= high:
             raise r.fail(f"[limits] {axis}.{key}", f"{value:g} {unit} is outside {low:g}..{high:g} {unit}, the "
                                                   "values fiberpost plans with (no real axis is slower or faster)")
-    return AxisLimit(axis, math.radians(lo), math.radians(hi), math.radians(vel), math.radians(acc))
+    si = (lambda v: v / 1000.0) if linear else math.radians
+    return AxisLimit(axis, si(lo), si(hi), si(vel), si(acc))
 
 
 def cell_inputs(cell: Cell) -> list[Path]:

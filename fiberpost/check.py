@@ -49,16 +49,20 @@ class CheckResult:
 
 def reached_frames(cell: Cell, q: np.ndarray) -> np.ndarray:
     """The task frame the robot reaches, in the workpiece frame, for axis values q (N, axes)."""
-    return task_frame_in_workpiece(cell, forward(cell, q[:, :-1]), q[:, -1])
+    dof = cell.robot_dof
+    return task_frame_in_workpiece(cell, forward(cell, q[:, :dof]), q[:, dof:])
 
 
 def reached_points(cell: Cell, q: np.ndarray) -> np.ndarray:
     """The origins of :func:`reached_frames` (N, 3), without their rotations (the cheaper half)."""
-    flange = forward(cell, q[:, :-1])
+    dof = cell.robot_dof
+    flange = forward(cell, q[:, :dof])
     offset = (cell.tcp @ cell.task_alignment)[:3, 3]
     tip = flange[:, :3, :3] @ offset + flange[:, :3, 3]
     world = tip @ cell.robot_base[:3, :3].T + cell.robot_base[:3, 3]
-    part = workpiece_in_world(cell, q[:, -1])
+    if cell.track is not None:
+        world = world + q[:, dof:][:, -1:] * cell.track.direction + cell.track.origin
+    part = workpiece_in_world(cell, q[:, dof:])
     return np.einsum("nji,nj->ni", part[:, :3, :3], world - part[:, :3, 3])
 
 

@@ -28,7 +28,7 @@ import numpy as np
 from .cell import Cell
 from .errors import CellError
 from .geometry import euler_zyx_to_matrix, frame, rot_x, rot_y, rot_z, transform
-from .kinematics import workpiece_in_world
+from .kinematics import robot_base_in_world, workpiece_in_world
 from .kinematics.links import read_chain
 from .mesh import read_stl
 from .packages import resolve_uri
@@ -289,9 +289,12 @@ class Scene:
         cell = self.cell
         out = np.empty((len(q), len(self.bodies), 4, 4))
         if self.robot:
-            links = read_chain(cell.urdf).poses([_carrier(cell, b) for b in self.robot], cell.joints, q[:, :-1])
-            out[:, :len(self.robot)] = cell.robot_base @ links @ np.stack([b.local for b in self.robot])
-        world = workpiece_in_world(cell, q[:, -1])
+            dof = cell.robot_dof
+            links = read_chain(cell.urdf).poses([_carrier(cell, b) for b in self.robot], cell.joints, q[:, :dof])
+            base = robot_base_in_world(cell, q[:, dof:])
+            base = base[:, None] if base.ndim == 3 else base
+            out[:, :len(self.robot)] = base @ links @ np.stack([b.local for b in self.robot])
+        world = workpiece_in_world(cell, q[:, cell.robot_dof:])
         for b, body in enumerate(self.obstacles, start=len(self.robot)):
             out[:, b] = (world if body.carrier == "workpiece" else np.eye(4)) @ body.local
         return out
@@ -396,7 +399,7 @@ def _motion_radius(cell: Cell, robot: list[Body], obstacles: list[Body]) -> np.n
     and for E1 the farthest workpiece body point from the positioner axis."""
     chain = read_chain(cell.urdf)
     zero = np.zeros((1, cell.robot_dof))
-    radius = np.zeros(len(cell.joints) + 1)
+    radius = np.zeros(len(cell.axes))
     for body in robot:
         # The moving joints from the body up to the root, their origins (the axes pass through them) and the
         # body's sphere centre, at zero.
@@ -411,12 +414,29 @@ def _motion_radius(cell: Cell, robot: list[Body], obstacles: list[Body]) -> np.n
                 a = cell.joints.index(joint.name)
                 radius[a] = max(radius[a], reach)
     h = 1e-6
-    w0, w1 = workpiece_in_world(cell, np.array([0.0, h]))
+    dof, redundant = cell.robot_dof, len(cell.redundant)
+    last = len(cell.positioner_axes) - 1
+    q0 = np.zeros((2, redundant))
+    q0[1, last] = h
+    w0, w1 = workpiece_in_world(cell, q0)
+    # Axis origins at home (a point on each axis line): an outer axis j moves a body point at most by its
+    # distance from o_j, at most |o_j+1 - o_j| + ... + |c - o_last| + the body's radius whatever the inner
+    # axes' angles (rotations about the inner axes keep |c - o_last| and the origins' distances).
+    origins, pose = [], cell.positioner_base
+    for axis in cell.positioner_axes:
+        pose = pose @ axis.offset
+        origins.append(pose[:3, 3])
     for body in obstacles:
         if body.carrier == "workpiece":
             c = body.local @ np.append(body.center, 1.0)
             moved = np.linalg.norm((w1 @ c)[:3] - (w0 @ c)[:3]) / h
-            radius[-1] = max(radius[-1], moved + body.radius)
+            radius[dof + last] = max(radius[dof + last], moved + body.radius)
+            reach = float(np.linalg.norm((w0 @ c)[:3] - origins[last])) + body.radius
+            for j in range(last - 1, -1, -1):
+                reach += float(np.linalg.norm(origins[j + 1] - origins[j]))
+                radius[dof + j] = max(radius[dof + j], reach)
+    if cell.track is not None:
+        radius[-1] = 1.0          # the track moves every robot point by as much as it moves (m per m)
     return radius
 
 

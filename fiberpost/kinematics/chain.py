@@ -1,4 +1,9 @@
-"""The closed kinematic loop of robot, positioner, tool and workpiece (the paper's eq. 3-5)."""
+"""The closed kinematic loop of robot, positioner, tool and workpiece (the paper's eq. 3-5).
+
+``q_x`` everywhere is the value of every redundant axis in the cell's order (the positioner's E1 (, E2), the
+track's T1), radians and metres, with a trailing axis of length r = len(cell.redundant): (..., r). With the
+seed's one positioner axis and no track the formulas are the paper's exactly.
+"""
 
 from __future__ import annotations
 
@@ -10,37 +15,64 @@ from ..geometry import invert, rot_x, rot_y, rot_z, transform
 _AXIS_ROTATIONS = {"x": rot_x, "y": rot_y, "z": rot_z}
 
 
-def positioner_pose(cell: Cell, q_p: np.ndarray) -> np.ndarray:
-    """pos(q_p) = Trans(a, 0, d) R_axis(q_p): positioner base -> flange, (..., 4, 4)."""
-    rot = _AXIS_ROTATIONS[cell.positioner_axis](np.asarray(q_p, dtype=float))
-    return transform(rot, np.array([cell.positioner_a, 0.0, cell.positioner_d]))
+def _positioner_values(cell: Cell, q_x: np.ndarray) -> list[np.ndarray]:
+    q_x = np.asarray(q_x, dtype=float)
+    return [q_x[..., j] for j in range(len(cell.positioner_axes))]
 
 
-def workpiece_in_world(cell: Cell, q_p: np.ndarray) -> np.ndarray:
-    """0T_PB pos(q_p) PFT_W: world -> workpiece frame, the left part of eq. (4)."""
-    return cell.positioner_base @ positioner_pose(cell, q_p) @ cell.part_mount
+def positioner_pose(cell: Cell, q_x: np.ndarray) -> np.ndarray:
+    """pos(q) = offset_1 R(q_E1) offset_2 R(q_E2) ...: positioner base -> flange, (..., 4, 4); the seed's one
+    axis: Trans(a, 0, d) R_axis(q_p)."""
+    values = _positioner_values(cell, q_x)
+    first = cell.positioner_axes[0]
+    rot = _AXIS_ROTATIONS[first.axis](values[0])
+    pose = transform(rot, first.offset[:3, 3]) if np.array_equal(first.offset[:3, :3], np.eye(3)) \
+        else first.offset @ transform(rot, np.zeros(3))
+    for axis, value in zip(cell.positioner_axes[1:], values[1:]):
+        pose = pose @ axis.offset @ transform(_AXIS_ROTATIONS[axis.axis](value), np.zeros(3))
+    return pose
 
 
-def flange_targets(cell: Cell, task_frames: np.ndarray, q_p: np.ndarray) -> np.ndarray:
-    """rob(q_r) that closes the loop of eq. (5) for every task frame and q_p sample: (n, m, 4, 4).
+def workpiece_in_world(cell: Cell, q_x: np.ndarray) -> np.ndarray:
+    """0T_PB pos(q) PFT_W: world -> workpiece frame, the left part of eq. (4)."""
+    return cell.positioner_base @ positioner_pose(cell, q_x) @ cell.part_mount
+
+
+def robot_base_in_world(cell: Cell, q_x: np.ndarray) -> np.ndarray:
+    """0T_RB: world -> robot base, carried by the track where the cell has one (Trans(origin + T1 direction)
+    0T_RB), (..., 4, 4); the cell's robot base (4, 4) without a track."""
+    if cell.track is None:
+        return cell.robot_base
+    shift = np.asarray(q_x, dtype=float)[..., -1, None] * cell.track.direction + cell.track.origin
+    base = np.broadcast_to(cell.robot_base, shift.shape[:-1] + (4, 4)).copy()
+    base[..., :3, 3] += shift
+    return base
+
+
+def flange_targets(cell: Cell, task_frames: np.ndarray, q_x: np.ndarray) -> np.ndarray:
+    """rob(q_r) that closes the loop of eq. (5) for every task frame and redundant sample: (n, m, 4, 4) for
+    q_x (m, r); or, for per-frame samples q_x (n, m, r), each frame with its own.
 
     rob(q_r) = 0T_RB^-1 . 0T_PB . pos(q_p) . PFT_W . WT_TLi . (TT_TL)^-1 . (RFT_T)^-1.
     """
-    left = invert(cell.robot_base) @ workpiece_in_world(cell, q_p)          # (m, 4, 4)
+    q_x = np.asarray(q_x, dtype=float)
+    left = invert(robot_base_in_world(cell, q_x)) @ workpiece_in_world(cell, q_x)   # (m, 4, 4) or (n, m, 4, 4)
     right = task_frames @ invert(cell.task_alignment) @ invert(cell.tcp)    # (n, 4, 4)
+    if left.ndim == 4:
+        return np.einsum("nmij,njk->nmik", left, right)
     return np.einsum("mij,njk->nmik", left, right)
 
 
-def flange_targets_along(cell: Cell, task_frames: np.ndarray, q_p: np.ndarray) -> np.ndarray:
-    """rob(q_r) of eq. (5) for paired task frames (N, 4, 4) and q_p values (N,): (N, 4, 4)."""
-    left = invert(cell.robot_base) @ workpiece_in_world(cell, q_p)
+def flange_targets_along(cell: Cell, task_frames: np.ndarray, q_x: np.ndarray) -> np.ndarray:
+    """rob(q_r) of eq. (5) for paired task frames (N, 4, 4) and redundant values (N, r): (N, 4, 4)."""
+    left = invert(robot_base_in_world(cell, q_x)) @ workpiece_in_world(cell, q_x)
     return left @ task_frames @ invert(cell.task_alignment) @ invert(cell.tcp)
 
 
-def task_frame_in_workpiece(cell: Cell, flange: np.ndarray, q_p: np.ndarray) -> np.ndarray:
+def task_frame_in_workpiece(cell: Cell, flange: np.ndarray, q_x: np.ndarray) -> np.ndarray:
     """The task frame that the robot side of eq. (5) reaches, expressed in the workpiece frame.
 
-    flange: rob(q_r) in the robot base frame (..., 4, 4); q_p broadcast against it.
+    flange: rob(q_r) in the robot base frame (..., 4, 4); q_x (..., r) broadcast against it.
     """
-    world = cell.robot_base @ flange @ cell.tcp @ cell.task_alignment      # eq. (3)
-    return invert(workpiece_in_world(cell, q_p)) @ world
+    world = robot_base_in_world(cell, q_x) @ flange @ cell.tcp @ cell.task_alignment      # eq. (3)
+    return invert(workpiece_in_world(cell, q_x)) @ world

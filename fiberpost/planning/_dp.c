@@ -16,6 +16,7 @@
 #include <Python.h>
 #include <math.h>
 #include <stdint.h>
+#include <stdlib.h>
 
 #define SENTINEL 1e6   /* stands for a missing axis value; such nodes are masked out */
 
@@ -187,5 +188,233 @@ FP_EXPORT int fp_solve_course(int n, int m, int P, int width, int nv, int dof, c
         q_prev = q_next;
         q_next = swap;
     }
+    return 0;
+}
+
+/* A lower bound of d + ext(delta) over the predecessors of a target (grid coordinates coord) whose offsets
+ * cost at least e: each has an axis a with |delta_a| >= ceil(e / w_a), so lies at local coordinate x' <=
+ * x - c_a or x' >= x + c_a of layer i (x the target's, local to it), where its cost is at least the running
+ * minimum there plus w_a |x - x'|. */
+static double half_space_bound(int r, const int64_t *coord, const int64_t *o_prev, const int64_t *dims,
+                               const int64_t *first, const double *left, const double *right,
+                               const double *weights, double e)
+{
+    double bound = INFINITY;
+    for (int a = 0; a < r; ++a) {
+        int64_t need = (int64_t)ceil(e / weights[a] - 1e-9);
+        if (need < 1) need = 1;
+        int64_t x = coord[a] - o_prev[a];
+        int64_t lo = x - need, hi = x + need;
+        if (lo >= 0) {
+            double b = left[first[a] + (lo < dims[a] ? lo : dims[a] - 1)] + weights[a] * x;
+            if (b < bound) bound = b;
+        }
+        if (hi < dims[a]) {
+            double b = right[first[a] + (hi > 0 ? hi : 0)] - weights[a] * x;
+            if (b < bound) bound = b;
+        }
+    }
+    return bound;
+}
+
+/* The course for one posture p over the grid of several redundant axes (r of
+ * them): each layer's nodes are a box of dims[0] x ... x dims[r-1] grid
+ * samples (m of them, C order) at origin[i * r ...] on the axes' grid, times
+ * nv turn variants. An edge from grid offset delta costs at least ext(delta)
+ * = max_a |delta_a| * step_a / v_a (the redundant axes' terms of eq. 12); the
+ * K offsets (off, K x r) are scanned in ascending off_cost, so the scan of a
+ * target stops once lmin + off_cost >= its best (lmin the layer's least lower
+ * bound): then no farther predecessor can do better, and the target's value
+ * is exact. A target whose scan runs out of offsets keeps its best (an upper
+ * bound, du) and as lower bound dl the least of its candidates' and lmin +
+ * beyond (beyond <= the cost of any offset not listed). du and dl follow the
+ * same recursion: du is the cost of a real path (pred), dl a proven lower
+ * bound of the optimum through the node; equal at the end, the optimum is
+ * proven. Bans as for fp_solve_course (node numbers local: k * nv + c).
+ * Returns 0, or 1 when a layer has no node left. Work: q_a, q_b (m x nv x
+ * dof), mask_work (m x nv), du_work, dl_work (m x nv). exact_out: targets
+ * whose scan proved them. */
+FP_EXPORT int fp_solve_grid(int n, int m, int P, int width, int nv, int dof, int r, const double *values,
+                            const int8_t *cause, int p, const int64_t *column, const double *inv_v,
+                            const int64_t *dims, const int64_t *origin, int K, const int64_t *off,
+                            const double *off_cost, double beyond, const int64_t *half, const double *weights,
+                            const double *t_min,
+                            const int64_t *ban_start, const int64_t *ban_from, const int64_t *ban_to,
+                            double *du, double *dl, int64_t *pred, double *q_a, double *q_b,
+                            uint8_t *mask_work, double *du_work, double *dl_work, int64_t *exact_out)
+{
+    int64_t layer = (int64_t)m * nv;
+    double *q_prev = q_a, *q_next = q_b;
+    int64_t exact = 0;
+    int64_t coord[8], src[8];
+    double best_u[64], best_l[64];
+    int64_t arg[64];
+    if (r > 8 || nv > 64) return 2;
+    int64_t total_dims = 0, first[9];
+    for (int a = 0; a < r; ++a) {
+        first[a] = total_dims;
+        total_dims += dims[a];
+    }
+    /* Per axis a and local coordinate x of the previous layer: the least lower bound of its nodes with that
+     * coordinate (marginal), and the running minima left[x] = min_{x' <= x} marginal[x'] - w_a x' and
+     * right[x] = min_{x' >= x} marginal[x'] + w_a x' (the half-space bounds outside a target's box). */
+    double *marginal = malloc(sizeof(double) * (size_t)total_dims * 3);
+    if (!marginal) return 3;
+    double *left = marginal + total_dims, *right = left + total_dims;
+    if (!layer_nodes(0, m, P, width, nv, dof, values, cause, p, column, q_prev, mask_work)) {
+        free(marginal);
+        return 1;
+    }
+    for (int64_t node = 0; node < layer; ++node) {
+        du[node] = dl[node] = mask_work[node] ? 0.0 : INFINITY;
+        pred[node] = -1;
+    }
+    for (int i = 0; i + 1 < n; ++i) {
+        if (!layer_nodes(i + 1, m, P, width, nv, dof, values, cause, p, column, q_next, mask_work)) {
+            free(marginal);
+            return 1;
+        }
+        double lmin = INFINITY;
+        for (int64_t x = 0; x < total_dims; ++x) marginal[x] = INFINITY;
+        for (int s = 0; s < m; ++s) {
+            double low = INFINITY;
+            for (int c = 0; c < nv; ++c)
+                if (dl[(int64_t)s * nv + c] < low) low = dl[(int64_t)s * nv + c];
+            if (low < lmin) lmin = low;
+            if (!(low < INFINITY)) continue;
+            int64_t rest = s;
+            for (int a = r - 1; a >= 0; --a) {
+                int64_t x = first[a] + rest % dims[a];
+                if (low < marginal[x]) marginal[x] = low;
+                rest /= dims[a];
+            }
+        }
+        for (int a = 0; a < r; ++a) {
+            double run = INFINITY;
+            for (int64_t x = 0; x < dims[a]; ++x) {
+                double v = marginal[first[a] + x] - weights[a] * x;
+                if (v < run) run = v;
+                left[first[a] + x] = run;
+            }
+            run = INFINITY;
+            for (int64_t x = dims[a] - 1; x >= 0; --x) {
+                double v = marginal[first[a] + x] + weights[a] * x;
+                if (v < run) run = v;
+                right[first[a] + x] = run;
+            }
+        }
+        const int64_t *o_prev = origin + (size_t)i * r, *o_next = origin + (size_t)(i + 1) * r;
+        int64_t b0 = ban_start[i], nb = ban_start[i + 1] - b0;
+        int64_t *pred_next = pred + (size_t)(i + 1) * layer;
+        for (int t = 0; t < m; ++t) {
+            int64_t rest = t;
+            for (int a = r - 1; a >= 0; --a) {
+                coord[a] = rest % dims[a] + o_next[a];
+                rest /= dims[a];
+            }
+            int active = 0;
+            for (int c = 0; c < nv; ++c) {
+                best_u[c] = best_l[c] = INFINITY;
+                arg[c] = -1;
+                active |= mask_work[(int64_t)t * nv + c];
+            }
+            if (!active) {
+                for (int c = 0; c < nv; ++c) {
+                    du_work[(int64_t)t * nv + c] = dl_work[(int64_t)t * nv + c] = INFINITY;
+                    pred_next[(int64_t)t * nv + c] = -1;
+                }
+                continue;
+            }
+            int proved = 0;
+            double ring_e = -1.0, ring = -INFINITY;
+            for (int k = 0; k < K; ++k) {
+                double e = off_cost[k];
+                if (e != ring_e) {
+                    /* The offsets not scanned yet cost at least e: each has an axis with |delta_a| >= e / w_a,
+                     * so it lies in one of the half-spaces below, whose bounds the running minima give. */
+                    ring_e = e;
+                    ring = e > 0 ? half_space_bound(r, coord, o_prev, dims, first, left, right, weights, e) : -INFINITY;
+                    if (lmin + e > ring) ring = lmin + e;
+                }
+                int open = 0;
+                for (int c = 0; c < nv; ++c)
+                    if (mask_work[(int64_t)t * nv + c] && ring < best_u[c]) open = 1;
+                if (!open) {
+                    proved = 1;
+                    break;
+                }
+                int64_t s = 0;
+                int inside = 1;
+                for (int a = 0; a < r; ++a) {
+                    src[a] = coord[a] - off[(size_t)k * r + a] - o_prev[a];
+                    if (src[a] < 0 || src[a] >= dims[a]) {
+                        inside = 0;
+                        break;
+                    }
+                    s = s * dims[a] + src[a];
+                }
+                if (!inside) continue;
+                double base = e > t_min[i] ? e : t_min[i];
+                for (int cp = 0; cp < nv; ++cp) {
+                    int64_t from = s * nv + cp;
+                    double lp = dl[from];
+                    if (!(lp < INFINITY)) continue;
+                    double up = du[from];
+                    const double *qp = q_prev + from * dof;
+                    for (int c = 0; c < nv; ++c) {
+                        int64_t node = (int64_t)t * nv + c;
+                        if (!mask_work[node]) continue;
+                        double w = edge(q_next + node * dof, qp, inv_v, dof, base, INFINITY);
+                        if (!(lp + w < best_l[c]) && !(up + w < best_u[c])) continue;
+                        int banned = 0;
+                        for (int64_t b = 0; b < nb; ++b)
+                            if (ban_to[b0 + b] == node && ban_from[b0 + b] == from) banned = 1;
+                        if (banned) continue;
+                        if (lp + w < best_l[c]) best_l[c] = lp + w;
+                        if (up + w < best_u[c]) {
+                            best_u[c] = up + w;
+                            arg[c] = from;
+                        }
+                    }
+                }
+            }
+            /* Every predecessor not scanned lies outside the box |delta_a| <= half[a] and costs at least
+             * lmin + beyond, and at least the bound of a half-space it lies in. */
+            double outside = INFINITY;
+            if (!proved) {
+                outside = half_space_bound(r, coord, o_prev, dims, first, left, right, weights, beyond);
+                if (lmin + beyond > outside) outside = lmin + beyond;
+            }
+            for (int c = 0; c < nv; ++c) {
+                int64_t node = (int64_t)t * nv + c;
+                if (!mask_work[node]) {
+                    du_work[node] = dl_work[node] = INFINITY;
+                    pred_next[node] = -1;
+                    continue;
+                }
+                double low = best_l[c];
+                if (!proved && outside < low) low = outside;
+                du_work[node] = best_u[c];
+                dl_work[node] = low;
+                pred_next[node] = arg[c];
+            }
+            exact += proved;
+        }
+        int any = 0;
+        for (int64_t node = 0; node < layer; ++node) {
+            du[node] = du_work[node];
+            dl[node] = dl_work[node];
+            if (dl_work[node] < INFINITY) any = 1;
+        }
+        if (!any) {
+            free(marginal);
+            return 1;
+        }
+        double *swap = q_prev;
+        q_prev = q_next;
+        q_next = swap;
+    }
+    free(marginal);
+    *exact_out = exact;
     return 0;
 }

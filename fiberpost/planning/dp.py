@@ -37,6 +37,8 @@ class PostureOptimum:
     k: np.ndarray | None = None
     variant: np.ndarray | None = None
     q: np.ndarray | None = None
+    lower_bound_s: float | None = None     # several redundant axes: the search's proven lower bound
+    exact: bool = True                     # time_s proven optimal over the graph (always on one axis)
 
 
 @dataclass(frozen=True, eq=False)
@@ -99,6 +101,10 @@ def solve_posture(graph: LayeredGraph, posture: int, segment_floor: np.ndarray |
     ``segment_floor`` (n - 1,) optionally puts a lower bound on each segment's
     time (a further term of the edge weight: dist = max(eq. 12, floor_i)).
     """
+    if graph.grid is not None:
+        from .gridsearch import solve_grid_posture
+
+        return solve_grid_posture(graph, posture, segment_floor)
     name = graph.posture_names[posture]
     cause = graph.cause[:, :, posture]
     n, m = cause.shape

@@ -54,6 +54,7 @@ class LayeredGraph:
     acceleration: np.ndarray
     axes: tuple[str, ...]
     banned: frozenset[tuple[int, int, int, int]] = frozenset()
+    grid: "Grid | None" = None       # several redundant axes: their grid (q_p is then its first axis's samples)
 
     @cached_property
     def packed_values(self) -> np.ndarray:
@@ -87,16 +88,29 @@ class LayeredGraph:
             mask = mask & np.isfinite(values[:, :, posture]).reshape(ok.shape + tuple(shape))
         return mask.reshape(ok.shape + (-1,))
 
+    def redundant_values(self, frame, k: np.ndarray) -> np.ndarray:
+        """The redundant axes' values (N, r) of the nodes at (frame, k): q_p[k] on one axis, the grid's values
+        on several (frame an index array like k, or a scalar)."""
+        if self.grid is None:
+            return self.q_p[k][..., None]
+        return self.grid.values(frame, k)
+
     def node_values(self, posture: int, frame: np.ndarray, k: np.ndarray, variant: np.ndarray) -> np.ndarray:
-        """Axis values (N, dof + 1) of nodes given by frame, sample and variant index arrays (E1 last)."""
+        """Axis values (N, dof + r) of nodes given by frame, sample and variant index arrays (the redundant axes
+        last)."""
         turns = np.unravel_index(variant, self.turn_counts)
         cols = [values[frame, k, posture, t] for values, t in zip(self.axis_values, turns)]
+        if self.grid is not None:
+            return np.concatenate([np.stack(cols, axis=-1), self.grid.values(frame, k)], axis=-1)
         return np.stack(cols + [self.q_p[k]], axis=-1)
 
     def geometry_values(self, frame, k: np.ndarray, posture) -> np.ndarray:
-        """Axis values (N, dof + 1) of the nodes at (frame, k, posture) (k an index array; frame and posture
+        """Axis values (N, dof + r) of the nodes at (frame, k, posture) (k an index array; frame and posture
         index arrays like it, or scalars) with variant 0: whole turns of an axis do not change the geometry, so these stand for every variant in collision
         checks (an admissible node has variant 0's values)."""
+        if self.grid is not None:
+            return np.concatenate([np.stack([values[frame, k, posture, 0] for values in self.axis_values], axis=-1),
+                                   self.grid.values(frame, k)], axis=-1)
         return np.stack([values[frame, k, posture, 0] for values in self.axis_values] + [self.q_p[k]], axis=-1)
 
     def admissible_count(self) -> int:
@@ -106,6 +120,38 @@ class LayeredGraph:
         for values in self.axis_values:
             variants *= np.isfinite(values).sum(axis=-1)
         return int(variants[self.cause == ADMISSIBLE].sum())
+
+
+@dataclass(frozen=True, eq=False)
+class Grid:
+    """The grid of several redundant axes (r of them): axis a's samples are lo[a] + step[a] * j, j = 0..count[a]
+    - 1 (eq. 10 on every axis). Each layer holds a box of ``dims`` samples (C order, m = prod(dims) nodes per
+    layer) starting at ``origin[i]`` (n, r): the whole grid (origin 0, dims = count), or a band around a
+    path (the refinement of :mod:`fiberpost.planning.gridsearch`)."""
+
+    lo: np.ndarray
+    step: np.ndarray
+    count: np.ndarray
+    dims: tuple[int, ...]
+    origin: np.ndarray
+
+    @property
+    def size(self) -> int:
+        return int(np.prod(self.dims))
+
+    def indices(self, frame, k: np.ndarray) -> np.ndarray:
+        """Grid indices (N, r) of the nodes at (frame, k)."""
+        local = np.stack(np.unravel_index(np.asarray(k), self.dims), axis=-1)
+        return local + self.origin[frame]
+
+    def values(self, frame, k: np.ndarray) -> np.ndarray:
+        """Axis values (N, r) of the nodes at (frame, k)."""
+        return self.lo + self.step * self.indices(frame, k)
+
+    def layer_values(self, frames: slice | np.ndarray) -> np.ndarray:
+        """Axis values (len(frames), m, r) of every node of the given layers."""
+        local = np.stack(np.unravel_index(np.arange(self.size), self.dims), axis=-1)       # (m, r)
+        return self.lo + self.step * (self.origin[frames][:, None, :] + local)
 
 
 def graph_memory(cell: Cell, frames: int, step: float) -> tuple[float, float, int]:
@@ -162,7 +208,7 @@ def build_graph(cell: Cell, task: Task, step: float | None = None,
             rows = slice(start, min(last, start + chunk))
             limit_axis[rows] = -1
             singularity[rows] = -1
-            _classify(cell, task.frames[rows], q_p, margin, lim, [v[rows] for v in axis_values],
+            _classify(cell, task.frames[rows], q_p[:, None], margin, lim, [v[rows] for v in axis_values],
                       cause[rows], limit_axis[rows], singularity[rows])
         return True
 
@@ -182,11 +228,12 @@ def build_graph(cell: Cell, task: Task, step: float | None = None,
     )
 
 
-def _classify(cell: Cell, frames: np.ndarray, q_p: np.ndarray, margin: float, lim: dict[str, np.ndarray],
+def _classify(cell: Cell, frames: np.ndarray, q_x: np.ndarray, margin: float, lim: dict[str, np.ndarray],
               axis_values: list[np.ndarray], cause: np.ndarray, limit_axis: np.ndarray,
               singularity: np.ndarray) -> None:
-    """IK (eq. 11) and the cheap admissibility filters for a chunk of frames, written into the given views."""
-    targets = flange_targets(cell, frames, q_p)            # (n, m, 4, 4)
+    """IK (eq. 11) and the cheap admissibility filters for a chunk of frames, written into the given views;
+    ``q_x`` the redundant values of the nodes: (m, r) for every frame, or (n, m, r) each frame its own."""
+    targets = flange_targets(cell, frames, q_x)            # (n, m, 4, 4)
     solutions = inverse(cell, targets)                     # (n, m, P, dof)
     if cell.ik == "planar2r":
         # The planar arm reaches only points in its plane.

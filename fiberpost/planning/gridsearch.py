@@ -1,0 +1,178 @@
+"""The layered graph and dynamic programme over several redundant axes (a track, a two-axis positioner).
+
+The seed paper discretizes one redundant variable (eq. 10); its follow-up (Gao, Pashkevich, Cicellini, Caro,
+ICINCO 2018) discretizes every redundant axis of the cell and searches the same way. Here each layer's nodes
+are the product grid of the redundant axes (:class:`~fiberpost.planning.graph.Grid`), IK on each (eq. 11),
+the edge weight eq. (12) over every axis and the check of eq. (14) over every axis.
+
+The search (``_dp.c``'s ``fp_solve_grid``) relaxes a node's predecessors in ascending order of the redundant
+axes' share of eq. (12), ext(delta) = max_a |delta_a| step_a / v_a, a lower bound of any edge at that grid
+offset. Offsets up to ``tau`` are listed; a node whose best value is reached before lmin + ext(delta) exceeds
+it is exact, the others keep a proven lower bound. The upper value (a real path) and the lower bound run
+through the layers side by side; where they meet at the last layer the optimum over the graph is proven
+(``exact``), otherwise ``tau`` doubles and the search runs again, up to :data:`MAX_OFFSETS` offsets, and the
+result says its gap to the lower bound. docs/planner.md says what is exact and what is not.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+
+import numpy as np
+
+from .. import kernels
+from ..cell import Cell
+from ..kinematics import posture_names
+from ..kinematics.turns import turn_count
+from ..parallel import both, can_share, shared_empty
+from ..task import Task
+from .dp import PostureOptimum
+from .graph import _CHUNK_POSES, ADMISSIBLE, COLLISION, Grid, LayeredGraph, NodeFilter, _classify, q_p_samples
+
+MAX_OFFSETS = 400_000
+"""The most grid offsets a node's scan lists (tau doubles up to it); beyond, the result keeps its gap."""
+GAP_TOLERANCE = 1e-12
+"""Relative gap under which upper value and lower bound count as equal (the optimum proven)."""
+
+
+def grid_counts(cell: Cell, steps: np.ndarray) -> np.ndarray:
+    """Samples per redundant axis at the given steps (SI): eq. (10) on each."""
+    lim = cell.limit_arrays()
+    dof = cell.robot_dof
+    return np.array([len(q_p_samples(lim["min"][dof + a], lim["max"][dof + a], steps[a]))
+                     for a in range(len(steps))], dtype=np.int64)
+
+
+def build_grid_graph(cell: Cell, task: Task, steps: np.ndarray, singularity_margin: float | None = None,
+                     node_filter: NodeFilter | None = None, origin: np.ndarray | None = None,
+                     dims: tuple[int, ...] | None = None) -> LayeredGraph:
+    """IK of eq. (11) for every task frame, every node of the redundant axes' grid (the whole grid, or each
+    layer's box of ``dims`` samples at ``origin`` (n, r)) and every posture; inadmissible nodes marked.
+
+    ``node_filter`` sees (q (N, dof), q_x (N, r)) of the nodes that passed the cheaper filters.
+    """
+    lim = cell.limit_arrays()
+    dof = cell.robot_dof
+    steps = np.asarray(steps, dtype=float)
+    margin = cell.singularity_margin if singularity_margin is None else singularity_margin
+    n = len(task.frames)
+    count = grid_counts(cell, steps)
+    if origin is None:
+        origin, dims = np.zeros((n, len(steps)), dtype=np.int64), tuple(int(c) for c in count)
+    grid = Grid(lo=lim["min"][dof:].copy(), step=steps, count=count, dims=tuple(int(d) for d in dims),
+                origin=np.asarray(origin, dtype=np.int64))
+    m, postures = grid.size, len(posture_names(cell))
+    shape = (n, m, postures)
+    axis_values = tuple(shared_empty(shape + (turn_count(lim["min"][j], lim["max"][j]),), float)
+                        for j in range(dof))
+    cause = shared_empty(shape, np.int8)
+    limit_axis = shared_empty(shape, np.int8)
+    singularity = shared_empty(shape, np.int8)
+    chunk = max(1, _CHUNK_POSES // m)
+
+    def classify(first: int, last: int) -> bool:
+        for start in range(first, last, chunk):
+            rows = slice(start, min(last, start + chunk))
+            limit_axis[rows] = -1
+            singularity[rows] = -1
+            _classify(cell, task.frames[rows], grid.layer_values(rows), margin, lim, [v[rows] for v in axis_values],
+                      cause[rows], limit_axis[rows], singularity[rows])
+        return True
+
+    middle = n // 2 if can_share() and n * m >= 2 * _CHUNK_POSES else n
+    both(lambda: classify(0, middle), lambda: classify(middle, n))
+
+    if node_filter is not None:
+        idx = np.nonzero(cause == ADMISSIBLE)
+        q = np.stack([v[idx + (0,)] for v in axis_values], axis=-1)
+        keep = node_filter(q, grid.values(idx[0], idx[1]))
+        cause[tuple(i[~keep] for i in idx)] = COLLISION
+
+    return LayeredGraph(
+        q_p=q_p_samples(grid.lo[0], lim["max"][dof], steps[0]), step=float(steps[0]),
+        axis_values=tuple(axis_values), cause=cause, limit_axis=limit_axis, singularity=singularity,
+        posture_names=posture_names(cell), velocity=lim["velocity"], acceleration=lim["acceleration"],
+        axes=cell.axes, grid=grid,
+    )
+
+
+def grid_offsets(weights: np.ndarray, span: np.ndarray, tau: float
+                 ) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
+    """Every grid offset delta with ext(delta) = max_a |delta_a| w_a <= tau and |delta_a| <= span_a (the box
+    |delta_a| <= half_a), in ascending ext (ties in lexicographic order: deterministic), their ext, the least
+    ext of any offset left out (inf when none is) and the box's half widths."""
+    half = np.minimum(np.floor(tau / weights + 1e-9), span).astype(np.int64)
+    axes = [np.arange(-h, h + 1) for h in half]
+    offsets = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, len(half))
+    cost = np.max(np.abs(offsets) * weights, axis=-1)
+    order = np.lexsort(tuple(offsets[:, a] for a in range(len(half) - 1, -1, -1)) + (cost,))
+    left = [(h + 1) * w for h, s, w in zip(half, span, weights) if h < s]
+    return (np.ascontiguousarray(offsets[order]), np.ascontiguousarray(cost[order]), min(left, default=math.inf),
+            np.ascontiguousarray(half))
+
+
+def solve_grid_posture(graph: LayeredGraph, posture: int, segment_floor: np.ndarray | None = None,
+                       tau: float | None = None) -> PostureOptimum:
+    """Eq. (15) over the grid of the redundant axes, one posture, free first and last node; the optimum with
+    its proven lower bound (``lower_bound_s``; equal to ``time_s`` when ``exact``)."""
+    grid = graph.grid
+    name = graph.posture_names[posture]
+    cause = graph.cause[:, :, posture]
+    n, m = cause.shape
+    if not np.all(np.any(cause == 0, axis=1)):
+        return PostureOptimum(posture, name, None)
+    nv = graph.variants
+    dof = len(graph.axis_values)
+    turns = np.unravel_index(np.arange(nv), graph.turn_counts)
+    starts = np.cumsum([0] + list(graph.turn_counts[:-1]))
+    column = np.ascontiguousarray(np.stack([start + t for start, t in zip(starts, turns)], axis=-1), dtype=np.int64)
+    inv_v = np.ascontiguousarray(1.0 / graph.velocity[:dof])
+    weights = grid.step / graph.velocity[dof:]
+    jumps = np.max(np.abs(np.diff(grid.origin, axis=0)), axis=0) if n > 1 else np.zeros(len(grid.dims), np.int64)
+    span = np.array(grid.dims, dtype=np.int64) - 1 + jumps
+    floor = np.zeros(n - 1) if segment_floor is None else np.asarray(segment_floor, dtype=float)
+    bans = sorted((b_layer, b_from, b_to) for b_posture, b_layer, b_from, b_to in graph.banned
+                  if b_posture == posture)
+    ban = np.array(bans, dtype=np.int64).reshape(-1, 3)
+    ban_start = np.searchsorted(ban[:, 0], np.arange(n + 1)).astype(np.int64)
+    dims = np.array(grid.dims, dtype=np.int64)
+    origin = np.ascontiguousarray(grid.origin, dtype=np.int64)
+    tau = 4.0 * float(np.max(weights)) if tau is None else tau
+    while True:
+        offsets, cost, beyond, half = grid_offsets(weights, span, tau)
+        du, dl = np.empty((m, nv)), np.empty((m, nv))
+        pred = np.empty((n, m, nv), dtype=np.int64)
+        exact_nodes = np.zeros(1, dtype=np.int64)
+        status = _GRID(n, m, graph.postures, int(sum(graph.turn_counts)), nv, dof, len(dims), graph.packed_values,
+                       np.ascontiguousarray(graph.cause), posture, column, inv_v, dims, origin, len(cost), offsets,
+                       cost, beyond, half, np.ascontiguousarray(weights), np.ascontiguousarray(floor), ban_start, np.ascontiguousarray(ban[:, 1]),
+                       np.ascontiguousarray(ban[:, 2]), du, dl, pred, np.empty((m, nv, dof)), np.empty((m, nv, dof)),
+                       np.empty((m, nv), dtype=np.uint8), np.empty((m, nv)), np.empty((m, nv)), exact_nodes)
+        if status >= 2:
+            raise MemoryError("fp_solve_grid: more than 8 redundant axes or 64 turn variants, or out of memory")
+        upper = float(np.min(du)) if status == 0 else math.inf
+        lower = float(np.min(dl)) if status == 0 else math.inf
+        proven = upper - lower <= GAP_TOLERANCE * max(upper, 1.0) or not math.isfinite(beyond)
+        if proven or 2 * len(cost) * (2 ** len(dims)) > MAX_OFFSETS:
+            break
+        tau *= 2.0
+    if not math.isfinite(upper):
+        return PostureOptimum(posture, name, None, lower_bound_s=None if not math.isfinite(lower) else lower)
+    flat = int(np.argmin(du))
+    k = np.empty(n, dtype=np.int64)
+    var = np.empty(n, dtype=np.int64)
+    k[-1], var[-1] = divmod(flat, nv)
+    for i in range(n - 1, 0, -1):
+        k[i - 1], var[i - 1] = divmod(int(pred[i, k[i], var[i]]), nv)
+    q = graph.node_values(posture, np.arange(n), k, var)
+    return PostureOptimum(posture, name, upper, k, var, q, lower_bound_s=min(lower, upper), exact=proven)
+
+
+_GRID = kernels.load("fiberpost.planning._dp", "fp_solve_grid", ctypes.c_int, [
+    ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int,
+    kernels.F64, kernels.I8, ctypes.c_int, kernels.I64, kernels.F64, kernels.I64, kernels.I64, ctypes.c_int,
+    kernels.I64, kernels.F64, ctypes.c_double, kernels.I64, kernels.F64, kernels.F64, kernels.I64, kernels.I64,
+    kernels.I64, kernels.F64, kernels.F64, kernels.I64, kernels.F64, kernels.F64, kernels.U8, kernels.F64, kernels.F64,
+    kernels.I64,
+])
