@@ -17,7 +17,7 @@ import numpy as np
 from . import memory
 from .cell import Cell
 from .course import course_pass
-from .kinematics import forward, task_frame_in_workpiece, workpiece_in_world
+from .kinematics import forward, redundant_values, task_frame_in_workpiece, workpiece_in_world
 from .task import Task, segment_speed_limits
 from .trajectory import Trajectory
 
@@ -50,7 +50,7 @@ class CheckResult:
 def reached_frames(cell: Cell, q: np.ndarray) -> np.ndarray:
     """The task frame the robot reaches, in the workpiece frame, for axis values q (N, axes)."""
     dof = cell.robot_dof
-    return task_frame_in_workpiece(cell, forward(cell, q[:, :dof]), q[:, dof:])
+    return task_frame_in_workpiece(cell, forward(cell, q[:, :dof]), redundant_values(cell, q))
 
 
 def reached_points(cell: Cell, q: np.ndarray) -> np.ndarray:
@@ -62,7 +62,7 @@ def reached_points(cell: Cell, q: np.ndarray) -> np.ndarray:
     world = tip @ cell.robot_base[:3, :3].T + cell.robot_base[:3, 3]
     if cell.track is not None:
         world = world + q[:, dof:][:, -1:] * cell.track.direction + cell.track.origin
-    part = workpiece_in_world(cell, q[:, dof:])
+    part = workpiece_in_world(cell, redundant_values(cell, q))
     return np.einsum("nji,nj->ni", part[:, :3, :3], world - part[:, :3, 3])
 
 

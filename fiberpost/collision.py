@@ -28,7 +28,7 @@ import numpy as np
 from .cell import Cell
 from .errors import CellError
 from .geometry import euler_zyx_to_matrix, frame, rot_x, rot_y, rot_z, transform
-from .kinematics import robot_base_in_world, workpiece_in_world
+from .kinematics import redundant_values, robot_base_in_world, workpiece_in_world
 from .kinematics.links import read_chain
 from .mesh import read_stl
 from .packages import resolve_uri
@@ -291,10 +291,10 @@ class Scene:
         if self.robot:
             dof = cell.robot_dof
             links = read_chain(cell.urdf).poses([_carrier(cell, b) for b in self.robot], cell.joints, q[:, :dof])
-            base = robot_base_in_world(cell, q[:, dof:])
+            base = robot_base_in_world(cell, redundant_values(cell, q))
             base = base[:, None] if base.ndim == 3 else base
             out[:, :len(self.robot)] = base @ links @ np.stack([b.local for b in self.robot])
-        world = workpiece_in_world(cell, q[:, cell.robot_dof:])
+        world = workpiece_in_world(cell, redundant_values(cell, q))
         for b, body in enumerate(self.obstacles, start=len(self.robot)):
             out[:, b] = (world if body.carrier == "workpiece" else np.eye(4)) @ body.local
         return out
@@ -418,7 +418,7 @@ def _motion_radius(cell: Cell, robot: list[Body], obstacles: list[Body]) -> np.n
     last = len(cell.positioner_axes) - 1
     q0 = np.zeros((2, redundant))
     q0[1, last] = h
-    w0, w1 = workpiece_in_world(cell, q0)
+    w0, w1 = workpiece_in_world(cell, q0[:, 0] if redundant == 1 else q0)
     # Axis origins at home (a point on each axis line): an outer axis j moves a body point at most by its
     # distance from o_j, at most |o_j+1 - o_j| + ... + |c - o_last| + the body's radius whatever the inner
     # axes' angles (rotations about the inner axes keep |c - o_last| and the origins' distances).

@@ -7,12 +7,12 @@ import numpy as np
 from .. import cache
 from ..cell import Cell
 from . import opw, planar
-from .chain import (flange_targets, flange_targets_along, positioner_pose, robot_base_in_world, task_frame_in_workpiece,
-                    workpiece_in_world)
+from .chain import (flange_targets, flange_targets_along, positioner_pose, redundant_values, robot_base_in_world,
+                    task_frame_in_workpiece, workpiece_in_world)
 
 __all__ = [
     "check_urdf", "flange_targets", "flange_targets_along", "forward", "inverse", "posture_names", "positioner_pose",
-    "reach_excess", "robot_base_in_world",
+    "reach_excess", "redundant_values", "robot_base_in_world",
     "singularity_distances", "task_frame_in_workpiece", "workpiece_in_world",
 ]
 

@@ -1,8 +1,9 @@
 """The closed kinematic loop of robot, positioner, tool and workpiece (the paper's eq. 3-5).
 
 ``q_x`` everywhere is the value of every redundant axis in the cell's order (the positioner's E1 (, E2), the
-track's T1), radians and metres, with a trailing axis of length r = len(cell.redundant): (..., r). With the
-seed's one positioner axis and no track the formulas are the paper's exactly.
+track's T1), radians and metres, with a trailing axis of length r = len(cell.redundant): (..., r); on a cell
+with the seed's one redundant axis, q_p itself, without that axis: (...). With that one axis the formulas
+are the paper's exactly. :func:`redundant_values` takes them out of full axis values.
 """
 
 from __future__ import annotations
@@ -15,8 +16,17 @@ from ..geometry import invert, rot_x, rot_y, rot_z, transform
 _AXIS_ROTATIONS = {"x": rot_x, "y": rot_y, "z": rot_z}
 
 
+def redundant_values(cell: Cell, q: np.ndarray) -> np.ndarray:
+    """The redundant axes' values of full axis values q (..., axes): q_p (...) on a one-axis cell, (..., r)
+    on others."""
+    q = np.asarray(q)
+    return q[..., cell.robot_dof] if len(cell.axes) == cell.robot_dof + 1 else q[..., cell.robot_dof:]
+
+
 def _positioner_values(cell: Cell, q_x: np.ndarray) -> list[np.ndarray]:
     q_x = np.asarray(q_x, dtype=float)
+    if len(cell.axes) == cell.robot_dof + 1:
+        return [q_x]
     return [q_x[..., j] for j in range(len(cell.positioner_axes))]
 
 
@@ -51,7 +61,7 @@ def robot_base_in_world(cell: Cell, q_x: np.ndarray) -> np.ndarray:
 
 def flange_targets(cell: Cell, task_frames: np.ndarray, q_x: np.ndarray) -> np.ndarray:
     """rob(q_r) that closes the loop of eq. (5) for every task frame and redundant sample: (n, m, 4, 4) for
-    q_x (m, r); or, for per-frame samples q_x (n, m, r), each frame with its own.
+    q_x (m, r) (q_p (m,) on one axis); or, for per-frame samples q_x (n, m, r), each frame with its own.
 
     rob(q_r) = 0T_RB^-1 . 0T_PB . pos(q_p) . PFT_W . WT_TLi . (TT_TL)^-1 . (RFT_T)^-1.
     """
@@ -64,7 +74,8 @@ def flange_targets(cell: Cell, task_frames: np.ndarray, q_x: np.ndarray) -> np.n
 
 
 def flange_targets_along(cell: Cell, task_frames: np.ndarray, q_x: np.ndarray) -> np.ndarray:
-    """rob(q_r) of eq. (5) for paired task frames (N, 4, 4) and redundant values (N, r): (N, 4, 4)."""
+    """rob(q_r) of eq. (5) for paired task frames (N, 4, 4) and redundant values (N, r) (q_p (N,) on one
+    axis): (N, 4, 4)."""
     left = invert(robot_base_in_world(cell, q_x)) @ workpiece_in_world(cell, q_x)
     return left @ task_frames @ invert(cell.task_alignment) @ invert(cell.tcp)
 
@@ -72,7 +83,8 @@ def flange_targets_along(cell: Cell, task_frames: np.ndarray, q_x: np.ndarray) -
 def task_frame_in_workpiece(cell: Cell, flange: np.ndarray, q_x: np.ndarray) -> np.ndarray:
     """The task frame that the robot side of eq. (5) reaches, expressed in the workpiece frame.
 
-    flange: rob(q_r) in the robot base frame (..., 4, 4); q_x (..., r) broadcast against it.
+    flange: rob(q_r) in the robot base frame (..., 4, 4); q_x (..., r) (q_p (...) on one axis) broadcast
+    against it.
     """
     world = robot_base_in_world(cell, q_x) @ flange @ cell.tcp @ cell.task_alignment      # eq. (3)
     return invert(workpiece_in_world(cell, q_x)) @ world

@@ -89,10 +89,10 @@ class LayeredGraph:
         return mask.reshape(ok.shape + (-1,))
 
     def redundant_values(self, frame, k: np.ndarray) -> np.ndarray:
-        """The redundant axes' values (N, r) of the nodes at (frame, k): q_p[k] on one axis, the grid's values
-        on several (frame an index array like k, or a scalar)."""
+        """The redundant axes' values of the nodes at (frame, k): q_p[k] (N,) on one axis, the grid's values
+        (N, r) on several (frame an index array like k, or a scalar)."""
         if self.grid is None:
-            return self.q_p[k][..., None]
+            return self.q_p[k]
         return self.grid.values(frame, k)
 
     def node_values(self, posture: int, frame: np.ndarray, k: np.ndarray, variant: np.ndarray) -> np.ndarray:
@@ -208,7 +208,7 @@ def build_graph(cell: Cell, task: Task, step: float | None = None,
             rows = slice(start, min(last, start + chunk))
             limit_axis[rows] = -1
             singularity[rows] = -1
-            _classify(cell, task.frames[rows], q_p[:, None], margin, lim, [v[rows] for v in axis_values],
+            _classify(cell, task.frames[rows], q_p, margin, lim, [v[rows] for v in axis_values],
                       cause[rows], limit_axis[rows], singularity[rows])
         return True
 
@@ -232,7 +232,8 @@ def _classify(cell: Cell, frames: np.ndarray, q_x: np.ndarray, margin: float, li
               axis_values: list[np.ndarray], cause: np.ndarray, limit_axis: np.ndarray,
               singularity: np.ndarray) -> None:
     """IK (eq. 11) and the cheap admissibility filters for a chunk of frames, written into the given views;
-    ``q_x`` the redundant values of the nodes: (m, r) for every frame, or (n, m, r) each frame its own."""
+    ``q_x`` the redundant values of the nodes: q_p (m,) or (m, r) for every frame, or (n, m, r) each frame its
+    own."""
     targets = flange_targets(cell, frames, q_x)            # (n, m, 4, 4)
     solutions = inverse(cell, targets)                     # (n, m, P, dof)
     if cell.ik == "planar2r":
