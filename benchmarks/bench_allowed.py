@@ -23,7 +23,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
 from fiberpost.allowed import SAMPLES, collision_matrix  # noqa: E402
-from fiberpost.cell import load_cell  # noqa: E402
+from fiberpost.cellload import load_cell  # noqa: E402
 from fiberpost.resources import cells_dir  # noqa: E402
 from stock_robot import stock_urdf  # noqa: E402
 

@@ -16,7 +16,7 @@ from pathlib import Path
 from fiberpost.canbus.check import check_stream
 from fiberpost.canbus.files import read_stream, write_stream
 from fiberpost.canbus.stream import build_stream, settings_for
-from fiberpost.cell import load_cell
+from fiberpost.cellload import load_cell
 from fiberpost.resources import cells_dir
 from fiberpost.trajectory import read_trajectory_csv
 

@@ -23,7 +23,7 @@ import time
 import numpy as np
 
 from fiberpost import collision
-from fiberpost.cell import load_cell
+from fiberpost.cellload import load_cell
 from fiberpost.kinematics import forward
 from fiberpost.planning.planner import PlanOptions, plan
 from fiberpost.resources import cells_dir

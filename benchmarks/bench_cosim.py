@@ -16,7 +16,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from fiberpost.cell import load_cell
+from fiberpost.cellload import load_cell
 from fiberpost.cosim.fmu import default_fmu
 from fiberpost.cosim.run import cosimulate
 from fiberpost.resources import cells_dir

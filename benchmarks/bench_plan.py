@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fiberpost.cell import load_cell
+from fiberpost.cellload import load_cell
 from fiberpost.planning.dp import search
 from fiberpost.planning.graph import build_graph
 from fiberpost.planning.reference import dijkstra_optimum

@@ -25,7 +25,7 @@ import time
 
 import numpy as np
 
-from fiberpost.cell import load_cell
+from fiberpost.cellload import load_cell
 from fiberpost.planning.planner import PlanOptions
 from fiberpost.ply import Ply, plan_ply, ply_files, turned_courses
 from fiberpost.post import post_ply

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fiberpost.cell import load_cell
+from fiberpost.cellload import load_cell
 from fiberpost.post import PostOptions, krl, rapid
 from fiberpost.resources import cells_dir
 from fiberpost.trajectory import Trajectory, read_trajectory_csv

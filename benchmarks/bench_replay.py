@@ -20,7 +20,7 @@ import shutil
 import time
 from pathlib import Path
 
-from fiberpost.cell import load_cell
+from fiberpost.cellload import load_cell
 from fiberpost.planning.planner import PlanOptions, plan
 from fiberpost.ply import Ply, plan_ply, turned_courses
 from fiberpost.replay import Piece, ply_replay, replay_html

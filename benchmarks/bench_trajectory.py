@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 
-from fiberpost.cell import load_cell
+from fiberpost.cellload import load_cell
 from fiberpost.planning.planner import PlanOptions, _floor_variant, plan, plan_dp
 from fiberpost.planning.baselines import best_constant_rate, rate_profile
 from fiberpost.planning.refine import refine_profile

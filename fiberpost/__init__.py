@@ -105,7 +105,7 @@ def load_cell(cell: str | Path, check_kinematics: bool = True) -> "Cell":
     Checks every key, the URDF and that its forward kinematics agree with the
     analytic model; raises :class:`CellError` naming the file and key.
     """
-    from .cell import load_cell as load
+    from .cellload import load_cell as load
     from .resources import resolve_cell
 
     return load(resolve_cell(cell), check_kinematics=check_kinematics)

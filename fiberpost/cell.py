@@ -320,17 +320,15 @@ class _Reader:
             raise self.fail(where, f"unknown key {unknown[0]!r} (known: {', '.join(sorted(allowed))})")
 
 
-def load_cell(path: str | Path, check_kinematics: bool = True, allow_to_fill: bool = False,
-              collect: bool = False) -> Cell:
+def read_cell(path: str | Path, allow_to_fill: bool = False, collect: bool = False) -> Cell:
     """Parse and validate a cell file; raise :class:`CellError` naming the file, key and problem.
 
-    With ``check_kinematics`` the URDF is loaded with pinocchio and its forward
-    kinematics compared with the analytic model on a few configurations.
-    A file with lines marked ``# TO FILL`` (by ``fiberpost cell new``) is refused
-    unless ``allow_to_fill`` (as ``fiberpost cell check`` loads it). With
-    ``collect`` every table, key and axis is checked on its own, and
-    :class:`CellProblems` lists every problem found; without it, the first one
-    is raised.
+    The file alone: its URDF is not compared with the analytic model
+    (:func:`fiberpost.cellload.load_cell` does that). A file with lines marked
+    ``# TO FILL`` (by ``fiberpost cell new``) is refused unless
+    ``allow_to_fill`` (as ``fiberpost cell check`` reads it). With ``collect``
+    every table, key and axis is checked on its own, and :class:`CellProblems`
+    lists every problem found; without it, the first one is raised.
     """
     path = Path(path)
     if not path.is_file():
@@ -341,8 +339,6 @@ def load_cell(path: str | Path, check_kinematics: bool = True, allow_to_fill: bo
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise CellError(f"{path}: not valid TOML: {exc}") from None
     if not allow_to_fill and "TO FILL" in text:
-        from .cellfile import to_fill
-
         marks = to_fill(text)
         if marks:
             line, key = marks[0]
@@ -438,7 +434,7 @@ def load_cell(path: str | Path, check_kinematics: bool = True, allow_to_fill: bo
                                   "payload_kg", None, positive=True))
     if found.problems:
         raise CellProblems(found.problems)
-    cell = Cell(
+    return Cell(
         name=name,
         description=str(description),
         path=path.resolve(),
@@ -458,18 +454,27 @@ def load_cell(path: str | Path, check_kinematics: bool = True, allow_to_fill: bo
         package_paths=robot.package_paths,
         **values,
     )
-    if check_kinematics:
-        from .kinematics import check_urdf
 
-        with found.step():
-            _check_urdf_limits(r, cell, found)
-        with found.step():
-            problem = check_urdf(cell)
-            if problem:
-                raise CellError(f"{path}: {problem}")
-        if found.problems:
-            raise CellProblems(found.problems)
-    return cell
+
+_MARK = re.compile(r"#\s*TO FILL\b")
+_HEADER = re.compile(r"^\s*\[\[?\s*([A-Za-z0-9_.\-\" ]+?)\s*\]\]?\s*(#.*)?$")
+_KEY = re.compile(r"^\s*([A-Za-z0-9_\-]+)\s*=")
+
+
+def to_fill(text: str) -> list[tuple[int, str]]:
+    """The lines of a cell file still marked ``# TO FILL``: (line number, "[table] key")."""
+    out = []
+    table = ""
+    for n, line in enumerate(text.splitlines(), start=1):
+        code, _, comment = line.partition("#")
+        header = _HEADER.match(code)
+        if header and code.strip().startswith("["):
+            table = header.group(1).strip()
+        if _MARK.search(line) and not line.lstrip().startswith("#"):
+            key = _KEY.match(code)
+            what = comment.split(":", 1)[1].strip() if ":" in comment else ""
+            out.append((n, f"[{table}] {key.group(1) if key else '?'}" + (f" ({what})" if what else "")))
+    return out
 
 
 def _positioner_drive(r: _Reader, pos: dict[str, Any]) -> str:
@@ -489,7 +494,8 @@ def _positioner_drive(r: _Reader, pos: dict[str, Any]) -> str:
 
 
 class CellProblems(CellError):
-    """Every problem ``load_cell(collect=True)`` found in a cell file (its message is the first)."""
+    """Every problem ``read_cell(collect=True)`` or ``load_cell(collect=True)`` found in a cell file (its message
+    is the first)."""
 
     def __init__(self, problems: list[str]):
         super().__init__(problems[0])
@@ -774,60 +780,6 @@ def _parse_heater(r: _Reader) -> Heater | None:
     if "layup_speed_mm_s" not in process:
         raise r.fail("[heater] at_layup_speed", "needs [process] layup_speed_mm_s, the speed it is the command at")
     return Heater(output, command)
-
-
-def _check_urdf_limits(r: _Reader, cell: Cell, found: _Problems | None = None) -> None:
-    """The cell's axis limits inside the URDF's ``<limit lower upper velocity>`` of their joints, within the
-    URDF's own rounding (0.01 degree, 0.01 deg/s); the URDF must be XML. Collecting, every axis on its own."""
-    found = found or _Problems(False)
-    import xml.etree.ElementTree as ET
-
-    try:
-        root = ET.parse(cell.urdf).getroot()
-    except ET.ParseError as exc:
-        raise r.fail("[robot] urdf", f"{cell.urdf.name} is not XML: {exc}") from None
-    joints = {j.get("name"): j for j in root.iter("joint")}
-
-    def number(name: str, attribute: str, text: str | None) -> float | None:
-        if text is None:
-            return None
-        try:
-            value = float(text)
-        except ValueError:
-            value = math.nan
-        if not math.isfinite(value):
-            raise r.fail("[robot] urdf", f"{cell.urdf.name}: joint {name!r} <limit {attribute}={text!r}> is not a "
-                                         "number")
-        return value
-
-    for name, limit in zip(cell.joints, cell.limits):
-        with found.step():
-            joint = joints.get(name)
-            bound = joint.find("limit") if joint is not None else None
-            if bound is None or joint.get("type") == "continuous":
-                continue
-            key = f"[limits] {limit.name}"
-            for side, mine, urdf, wider in (("min", limit.min, bound.get("lower"), lambda a, b: a < b),
-                                            ("max", limit.max, bound.get("upper"), lambda a, b: a > b)):
-                value = number(name, "lower" if side == "min" else "upper", urdf)
-                if value is None:
-                    continue
-                theirs = math.degrees(value)
-                if wider(math.degrees(mine), theirs + (-URDF_ROUNDING if side == "min" else URDF_ROUNDING)):
-                    raise r.fail(f"{key}.{side}", f"{math.degrees(mine):g} deg is outside joint {name!r}'s URDF limit "
-                                                  f"{side} {theirs:.4f} deg ({urdf} rad in {cell.urdf.name})")
-            velocity = bound.get("velocity")
-            speed = number(name, "velocity", velocity)
-            if speed is not None and speed > 0:
-                theirs = math.degrees(speed)
-                if math.degrees(limit.velocity) > theirs + URDF_ROUNDING:
-                    raise r.fail(f"{key}.velocity", f"{math.degrees(limit.velocity):g} deg/s is above joint {name!r}'s "
-                                                    f"URDF velocity {theirs:.4f} deg/s ({velocity} rad/s in "
-                                                    f"{cell.urdf.name})")
-
-
-URDF_ROUNDING = 0.01
-"""deg and deg/s: how far a cell's limit may stand beyond its URDF's (the URDF's own rounding)."""
 
 
 def _parse_limits(r: _Reader, dof: int, found: _Problems | None = None) -> tuple[AxisLimit, ...] | None:

@@ -23,12 +23,10 @@ from typing import Any
 
 import numpy as np
 
+from .cell import to_fill
 from .errors import CellError, FiberpostError
 
 TO_FILL = "# TO FILL"
-_MARK = re.compile(r"#\s*TO FILL\b")
-_HEADER = re.compile(r"^\s*\[\[?\s*([A-Za-z0-9_.\-\" ]+?)\s*\]\]?\s*(#.*)?$")
-_KEY = re.compile(r"^\s*([A-Za-z0-9_\-]+)\s*=")
 
 # What each table is, for the comments of a written cell file.
 _ABOUT = {
@@ -358,10 +356,10 @@ def _allowed_entries(draft: Path, kept: list[tuple[tuple[str, str], str]]) -> li
     (:func:`fiberpost.allowed.collision_matrix`), then the user's own pairs (``kept``) that name bodies of
     this cell."""
     from .allowed import collision_matrix
-    from .cell import load_cell
+    from .cell import read_cell
     from .collision import scene_for
 
-    cell = load_cell(draft, check_kinematics=False, allow_to_fill=True)
+    cell = read_cell(draft, allow_to_fill=True)
     try:
         matrix = collision_matrix(cell)
         scene = scene_for(cell)
@@ -504,25 +502,10 @@ def _value(value: Any) -> str:
     raise TypeError(f"no TOML form for {value!r}")
 
 
-def to_fill(text: str) -> list[tuple[int, str]]:
-    """The lines of a cell file still marked ``# TO FILL``: (line number, "[table] key")."""
-    out = []
-    table = ""
-    for n, line in enumerate(text.splitlines(), start=1):
-        code, _, comment = line.partition("#")
-        header = _HEADER.match(code)
-        if header and code.strip().startswith("["):
-            table = header.group(1).strip()
-        if _MARK.search(line) and not line.lstrip().startswith("#"):
-            key = _KEY.match(code)
-            what = comment.split(":", 1)[1].strip() if ":" in comment else ""
-            out.append((n, f"[{table}] {key.group(1) if key else '?'}" + (f" ({what})" if what else "")))
-    return out
-
-
 def check_cell(spec: str) -> tuple[list[str], list[str], list[str], list[str]]:
     """What ``fiberpost cell check`` prints: (what the cell holds, lines still to fill, problems, warnings)."""
-    from .cell import CellProblems, load_cell
+    from .cell import CellProblems
+    from .cellload import load_cell
     from .resources import resolve_cell
 
     path = resolve_cell(spec)

@@ -87,7 +87,7 @@ def _quiet_numpy() -> None:
 @main.command(cls=_Command)
 def cells() -> None:
     """List the bundled cells, one line each."""
-    from .cell import load_cell
+    from .cellload import load_cell
     from .resources import bundled_cells
 
     for path in bundled_cells():
@@ -98,7 +98,7 @@ def cells() -> None:
 
 def _read(cell_spec: str, task_spec: str | None):
     """The cell and its course as written (TASK, or the cell's default task)."""
-    from .cell import load_cell
+    from .cellload import load_cell
     from .errors import TaskError
     from .resources import resolve_cell
     from .task import read_task
@@ -312,7 +312,7 @@ def _checked(trajectory: Path, cell_spec: str, task_spec: str | None, link: bool
     """The cell and the trajectory, after every check of ``fiberpost check`` passed on it (ranges, velocities,
     accelerations, TCP speed, the task rule, collisions); else one error naming the first violation."""
     from .check import check_trajectory
-    from .cell import load_cell
+    from .cellload import load_cell
     from .resources import resolve_cell
     from .trajectory import read_trajectory_csv
 
@@ -392,7 +392,7 @@ def cell_new(robot: Path, out: Path, flange: str | None, package_paths: tuple[Pa
     its <limit>s. Every other value is the kr210-mandrel cell's, marked TO FILL, unless --like gives a cell
     to take them from. A robot that is not of OPW form is refused, naming the condition that fails.
     """
-    from .cell import load_cell
+    from .cellload import load_cell
     from .cellfile import new_cell
     from .errors import CellError
     from .output import write_beside
@@ -480,7 +480,7 @@ def task_command(file: Path, cell_spec: str | None, place: str | None, normals: 
     """Show what fiberpost reads from a course file, before any planning: format, units, courses (frames,
     length, feed), what was skipped and dropped, notes, the placement and, with --cell, the distance from the
     part's surface."""
-    from .cell import load_cell
+    from .cellload import load_cell
     from .coursefile import describe_course_file, write_task_csv
     from .resources import resolve_cell
 
@@ -618,7 +618,7 @@ def check(trajectory: Path, cell_spec: str, task_spec: str | None, tolerance: fl
     lands within 0.1 mm of where CAM put it, the knife and the feed act at the cutting speed or below, no tow
     is shorter than the head's shortest; with --program, as the program's triggers switch them.
     """
-    from .cell import load_cell
+    from .cellload import load_cell
     from .check import check_link, check_trajectory
     from .resources import resolve_cell
     from .trajectory import read_trajectory_csv
@@ -819,7 +819,7 @@ def ply(cell: str, ply_path: str, out: Path, jobs: int | None, scheduler: str | 
     --scheduler.
     """
     from .progress import ProgressBar
-    from .cell import load_cell
+    from .cellload import load_cell
     from .placement import course_placement, prepare_course
     from .planning.planner import PlanOptions
     from .ply import plan_ply, ply_files, read_ply, write_ply
@@ -892,7 +892,7 @@ def cosim(trajectory: Path, cell_spec: str, fmu_path: Path | None, input_name: s
     The trajectory is checked as `fiberpost check` checks it first. Writes OUT/cosim.csv, OUT/cosim.png
     and OUT/report.json.
     """
-    from .cell import load_cell
+    from .cellload import load_cell
     from .cosim.run import cosim_files, cosimulate, messages_text, torque_text
     from .output import refuse_output, write_folder
     from .resources import resolve_cell
@@ -1032,7 +1032,7 @@ def can_check(file: Path, cell_spec: str, traj_path: Path | None, node_id: int |
     from .canbus.check import check_stream
     from .canbus.files import read_stream
     from .canbus.stream import settings_for
-    from .cell import load_cell
+    from .cellload import load_cell
     from .resources import resolve_cell
     from .trajectory import read_trajectory_csv
 
@@ -1121,7 +1121,7 @@ def view(trajectory: Path, cell_spec: str, task_spec: str | None, out: Path) -> 
     Shows the robot, the positioner and part, the fixtures, the course on the part, the TCP's trace and the
     smallest clearance; plays the motion in real time.
     """
-    from .cell import load_cell
+    from .cellload import load_cell
     from .check import check_trajectory
     from .collision import scene_for
     from .output import write_beside

@@ -6,7 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from fiberpost.cell import Cell, load_cell
+from fiberpost.cell import Cell
+from fiberpost.cellload import load_cell
 from fiberpost.resources import cells_dir
 from fiberpost.task import Task, read_task_csv
 from fiberpost.trajectory import Trajectory, read_trajectory_csv

@@ -108,7 +108,7 @@ def _cell_text() -> str:
 
 
 def read_cell(path: Path) -> object:
-    from fiberpost.cell import load_cell
+    from fiberpost.cellload import load_cell
     from fiberpost.collision import scene_for
 
     cell = load_cell(path, check_kinematics=False)
@@ -117,7 +117,7 @@ def read_cell(path: Path) -> object:
 
 def read_urdf(path: Path) -> object:
     """A cell whose URDF is the fuzzed file: parsed, checked against the cell, its collision bodies built."""
-    from fiberpost.cell import load_cell
+    from fiberpost.cellload import load_cell
     from fiberpost.collision import scene_for
 
     cell_file = path.with_suffix(".toml")
@@ -210,7 +210,7 @@ def _point_normal() -> str:
 def _can_log(suffix: str) -> bytes:
     from fiberpost.canbus.files import write_stream
     from fiberpost.canbus.stream import build_stream, settings_for
-    from fiberpost.cell import load_cell
+    from fiberpost.cellload import load_cell
     from fiberpost.trajectory import Trajectory
 
     cell = load_cell(cells_dir() / "kr210-mandrel.toml", check_kinematics=False)

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from cli_helper import fiberpost
-from fiberpost.cell import load_cell
+from fiberpost.cellload import load_cell
 from fiberpost.kinematics import flange_targets, reach_excess
 from fiberpost.kinematics.derive import find_chain, verify_opw
 from fiberpost.kinematics.links import read_chain

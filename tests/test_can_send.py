@@ -213,7 +213,7 @@ def test_no_drive_on_the_bus_is_one_error_naming_the_first_write(stream, channel
 
 _SIGNALLED = """
 import sys, time
-from fiberpost.cell import load_cell
+from fiberpost.cellload import load_cell
 from fiberpost.resources import cells_dir
 from fiberpost.canbus.emulator import DriveEmulator
 from fiberpost.canbus.sender import Trigger, send_to_drive

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from cli_helper import fiberpost
-from fiberpost.cell import load_cell
+from fiberpost.cellload import load_cell
 from fiberpost.errors import CellError
 
 

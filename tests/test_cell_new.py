@@ -11,7 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fiberpost.cell import OpwParameters, load_cell
+from fiberpost.cell import OpwParameters
+from fiberpost.cellload import load_cell
 from fiberpost.errors import CellError
 from fiberpost.geometry import rot_y, rot_z, rotation_exp
 from fiberpost.kinematics import opw

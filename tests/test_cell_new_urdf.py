@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fiberpost.cell import load_cell
+from fiberpost.cellload import load_cell
 from fiberpost.kinematics import forward, inverse
 from fiberpost.kinematics.urdf import flange_poses
 from fiberpost.resources import cells_dir

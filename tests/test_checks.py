@@ -263,7 +263,7 @@ def test_limits_are_read_per_axis(kr210):
 def test_the_elbow_and_shoulder_filters_fire_on_a_cell_made_for_them(cell_copy, helix, replace, kind):
     """The bundled cells' courses stay far from the elbow and shoulder singularities: with the margins widened,
     the filters drop nodes, name their kind, and keep the nodes outside the margin."""
-    from fiberpost.cell import load_cell
+    from fiberpost.cellload import load_cell
     from fiberpost.kinematics import flange_targets, inverse, singularity_distances
     from fiberpost.planning.graph import SINGULAR, build_graph, singularity_kinds
 

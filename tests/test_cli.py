@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from cli_helper import fiberpost
-from fiberpost.cell import load_cell
+from fiberpost.cellload import load_cell
 from fiberpost.planning.dp import edge_time
 from fiberpost.planning.graph import build_graph
 from fiberpost.resources import cells_dir

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from cli_helper import fiberpost
-from fiberpost.cell import load_cell
+from fiberpost.cellload import load_cell
 from fiberpost.collision import scene_for
 from fiberpost.kinematics import forward
 from fiberpost.trajectory import read_trajectory_csv

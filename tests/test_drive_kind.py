@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from cli_helper import fiberpost
-from fiberpost.cell import load_cell
+from fiberpost.cellload import load_cell
 from fiberpost.errors import CellError
 from fiberpost.post import PostOptions, krl, rapid
 from fiberpost.resources import cells_dir

@@ -12,7 +12,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from fiberpost.cell import load_cell
+from fiberpost.cellload import load_cell
 from fiberpost.errors import CellError
 from fiberpost.post import PostOptions, krl, rapid
 from fiberpost.post.base import PostError

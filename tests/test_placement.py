@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from cli_helper import fiberpost
-from fiberpost.cell import load_cell
+from fiberpost.cellload import load_cell
 from fiberpost.coursefile import frame_difference, write_task_csv
 from fiberpost.errors import FiberpostError, TaskError
 from fiberpost.placement import (Placement, normals_from_part, parse_placement, place_task, placement_record,

@@ -46,7 +46,7 @@ def test_the_replay_is_deterministic_small_and_loads_nothing_from_a_network(kr21
 def test_a_visual_stl_mesh_is_drawn_and_a_dae_one_named_in_a_warning(tmp_path, cell_copy, trajectory):
     """Link 2 gets an STL visual (a 0.2 m tetrahedron), link 3 a DAE one: link 2 is drawn from its mesh, link 3
     from its collision cylinder, and the warning names the DAE file."""
-    from fiberpost.cell import load_cell
+    from fiberpost.cellload import load_cell
     from fiberpost.resources import cells_dir
 
     urdf = (cells_dir() / "kr210-mandrel" / "kr210_r2700_2.urdf").read_text()

@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 
 import fiberpost as fp
-from fiberpost.cell import Cell, load_cell
+from fiberpost.cell import Cell
+from fiberpost.cellload import load_cell
 from fiberpost.collision import scene_for
 from fiberpost.kinematics.chain import positioner_pose, workpiece_in_world
 from fiberpost.replay import BAND_LIFT, Piece, replay_html, tow_band

@@ -265,7 +265,7 @@ def test_a_two_course_stream_waits_for_the_trigger_before_each_course(kr210, two
 
 
 def test_the_drift_budget_is_the_clocks_drift_and_the_latency_at_the_surface_speed(kr210, cell_copy):
-    from fiberpost.cell import load_cell
+    from fiberpost.cellload import load_cell
 
     course = read_trajectory_csv(TRAJ, kr210.axes)
     budget = drift_budget(kr210, [("the course", course)]).record()

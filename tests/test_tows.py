@@ -16,7 +16,7 @@ import pytest
 from click.testing import CliRunner
 
 import fiberpost as fp
-from fiberpost.cell import load_cell
+from fiberpost.cellload import load_cell
 from fiberpost.check import check_trajectory
 from fiberpost.cli import main
 from fiberpost.errors import CellError, TaskError
