@@ -17,6 +17,7 @@ import numpy as np
 from . import memory
 from .cell import Cell
 from .course import course_pass
+from .units import to_user, unit
 from .kinematics import forward, redundant_values, task_frame_in_workpiece, workpiece_in_world
 from .task import Task, segment_speed_limits
 from .trajectory import Trajectory
@@ -146,16 +147,16 @@ def check_trajectory(traj: Trajectory, cell: Cell, task: Task | None = None,
         bottom = min(lo[:, j].min(), q_dense[:, j].min())
         if top > lim["max"][j] + _RANGE_SLACK:
             seg = int(np.argmax(hi[:, j]))
-            violations.append(f"{axis} range: {math.degrees(top):.4f} deg > max {math.degrees(lim['max'][j]):.4f} "
-                              f"near t = {traj.t[seg]:.3f} s")
+            violations.append(f"{axis} range: {to_user(axis, top):.4f} {unit(axis)} > max "
+                              f"{to_user(axis, lim['max'][j]):.4f} near t = {traj.t[seg]:.3f} s")
         if bottom < lim["min"][j] - _RANGE_SLACK:
             seg = int(np.argmin(lo[:, j]))
-            violations.append(f"{axis} range: {math.degrees(bottom):.4f} deg < min {math.degrees(lim['min'][j]):.4f} "
-                              f"near t = {traj.t[seg]:.3f} s")
+            violations.append(f"{axis} range: {to_user(axis, bottom):.4f} {unit(axis)} < min "
+                              f"{to_user(axis, lim['min'][j]):.4f} near t = {traj.t[seg]:.3f} s")
 
     ratios = {}
-    for kind, dense, limit, unit in (("velocity", v_dense, lim["velocity"], "deg/s"),
-                                     ("acceleration", a_dense, lim["acceleration"], "deg/s^2")):
+    for kind, dense, limit, order in (("velocity", v_dense, lim["velocity"], 1),
+                                      ("acceleration", a_dense, lim["acceleration"], 2)):
         hi_k, lo_k, t_k = ext[kind]
         peak_seg = np.maximum(np.abs(hi_k), np.abs(lo_k))            # (K-1, axes)
         peak = np.maximum(peak_seg.max(axis=0), np.abs(dense).max(axis=0))
@@ -168,8 +169,8 @@ def check_trajectory(traj: Trajectory, cell: Cell, task: Task | None = None,
                 if bad.sum() > 1:
                     first, last = np.flatnonzero(bad)[[0, -1]]
                     where += f" ({int(bad.sum())} segments between {traj.t[first]:.3f} and {traj.t[last + 1]:.3f} s)"
-                violations.append(f"{axis} {kind}: {math.degrees(peak[j]):.3f} {unit} > limit "
-                                  f"{math.degrees(limit[j]) * grow:.3f} {where}")
+                violations.append(f"{axis} {kind}: {to_user(axis, peak[j]):.3f} {unit(axis, order)} > limit "
+                                  f"{to_user(axis, limit[j]) * grow:.3f} {where}")
 
     speed_max = None
     if cell.layup_speed is not None:

@@ -16,6 +16,7 @@ import numpy as np
 from .errors import FiberpostError
 from .spline import CubicSpline
 from .textfile import read_text
+from .units import from_user_array, to_user_array
 
 DECIMALS = 6  # t in s and axis values in degrees are written with 6 decimals
 MAX_INDEX = 2**53
@@ -101,10 +102,10 @@ def _fmt(value: float) -> str:
 
 
 def joint_csv(axes: tuple[str, ...], t: np.ndarray, task_index: np.ndarray | None, q: np.ndarray) -> str:
-    """CSV rows ``t[,task_index],A1..,E1``: s and degrees with 6 decimals."""
+    """CSV rows ``t[,task_index],A1..,E1``: s and degrees (mm for a track's T1) with 6 decimals."""
     head = ("t", "task_index") if task_index is not None else ("t",)
     lines = [",".join(head + tuple(axes))]
-    deg = np.degrees(q)
+    deg = to_user_array(tuple(axes), q)
     for n, row in enumerate(deg):
         first = [_fmt(t[n])] + ([str(int(task_index[n]))] if task_index is not None else [])
         lines.append(",".join(first + [_fmt(v) for v in row]))
@@ -154,4 +155,4 @@ def read_trajectory_csv(path: str | Path, axes: tuple[str, ...]) -> Trajectory:
                               f"(previous knot t = {data[n, 0]})")
     if data[0, 0] != 0:
         raise TrajectoryError(f"{path}:{rows[0][0]}: the first knot must be at t = 0, got {data[0, 0]}")
-    return Trajectory(tuple(axes), data[:, 0], data[:, 1].astype(np.int64), np.radians(data[:, 2:]))
+    return Trajectory(tuple(axes), data[:, 0], data[:, 1].astype(np.int64), from_user_array(tuple(axes), data[:, 2:]))

@@ -32,6 +32,8 @@ def built_time(path: CoursePath) -> float | None:
 
 def fixed_positioner(graph: LayeredGraph, template: CoursePath) -> float | None:
     """The best course time with q_p held still; None when no q_p sample admits every layer."""
+    if graph.grid is not None and np.any(graph.grid.origin != 0):
+        return None                   # a band around a path: the grid nodes differ from layer to layer
     full = np.all(graph.cause == ADMISSIBLE, axis=0)              # (m, postures)
     candidates = np.argwhere(full)
     if len(candidates) == 0:
@@ -41,8 +43,13 @@ def fixed_positioner(graph: LayeredGraph, template: CoursePath) -> float | None:
     n = graph.frames
     for k, posture in pick:
         reference = np.stack([v[np.arange(n), k, posture, 0] for v in graph.axis_values], axis=-1)
-        value = float(graph.q_p[k])
-        path = CoursePath(template.cell, template.task, int(posture), lambda s, v=value: np.full(np.shape(s), v),
+        if graph.grid is None:
+            value = float(graph.q_p[k])
+            profile = lambda s, v=value: np.full(np.shape(s), v)          # noqa: E731
+        else:
+            value = graph.grid.values(0, np.array([k]))[0]
+            profile = lambda s, v=value: np.broadcast_to(v, np.shape(s) + v.shape).copy()  # noqa: E731
+        path = CoursePath(template.cell, template.task, int(posture), profile,
                           reference, template.layers, template.singularity_margin)
         quick = path.quick_time()
         if quick is not None and (best is None or quick < best[0]):
@@ -51,7 +58,13 @@ def fixed_positioner(graph: LayeredGraph, template: CoursePath) -> float | None:
 
 
 def rate_profile(x: np.ndarray):
-    """q_p = x[0] + x[1] u (u the course fraction): the positioner at a constant rate along the course."""
+    """q_p = x[0] + x[1] u (u the course fraction): the positioner at a constant rate along the course; on
+    several redundant axes x (2 r,) holds every axis's intercept, then every axis's slope: each at its own
+    constant rate."""
+    x = np.asarray(x, dtype=float)
+    if x.size > 2:
+        a, b = x.reshape(2, -1)
+        return lambda u: a + b * np.asarray(u, dtype=float)[..., None]
     return lambda u, a=float(x[0]), b=float(x[1]): a + b * np.asarray(u, dtype=float)
 
 
@@ -71,8 +84,13 @@ def best_constant_rate(raw: CoursePath, q_p: np.ndarray, max_evaluations: int = 
         return 1e6 if value is None else value
 
     slope, intercept = np.polyfit(u, q_p, 1)
-    starts = [np.array([intercept, slope]), np.array([q_p[0], q_p[-1] - q_p[0]])]
+    if q_p.ndim == 2:                                   # several redundant axes: (2 r,) as rate_profile takes
+        starts = [np.concatenate([intercept, slope]), np.concatenate([q_p[0], q_p[-1] - q_p[0]])]
+    else:
+        starts = [np.array([intercept, slope]), np.array([q_p[0], q_p[-1] - q_p[0]])]
     scored = [(quick(x), i) for i, x in enumerate(starts)]
+    if min(scored)[0] >= 1e6 and q_p.ndim == 2:
+        return None
     if min(scored)[0] >= 1e6:
         span = np.linspace(q_p.min() - np.radians(20), q_p.max() + np.radians(20), 7)
         starts = [np.array([a, b - a]) for a in span for b in span]

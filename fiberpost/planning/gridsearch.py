@@ -28,7 +28,7 @@ from ..kinematics.turns import turn_count
 from ..parallel import both, can_share, shared_empty
 from ..task import Task
 from .dp import PostureOptimum
-from .graph import _CHUNK_POSES, ADMISSIBLE, COLLISION, Grid, LayeredGraph, NodeFilter, _classify, q_p_samples
+from .graph import _CHUNK_POSES, ADMISSIBLE, COLLISION, JOINT_LIMIT, Grid, LayeredGraph, NodeFilter, _classify, q_p_samples
 
 MAX_OFFSETS = 400_000
 """The most grid offsets a node's scan lists (tau doubles up to it); beyond, the result keeps its gap."""
@@ -48,7 +48,8 @@ def build_grid_graph(cell: Cell, task: Task, steps: np.ndarray, singularity_marg
                      node_filter: NodeFilter | None = None, origin: np.ndarray | None = None,
                      dims: tuple[int, ...] | None = None) -> LayeredGraph:
     """IK of eq. (11) for every task frame, every node of the redundant axes' grid (the whole grid, or each
-    layer's box of ``dims`` samples at ``origin`` (n, r)) and every posture; inadmissible nodes marked.
+    layer's box of ``dims`` samples at ``origin`` (n, r)) and every posture; inadmissible nodes marked, the
+    samples at the ends of a redundant axis's range among them (a joint limit).
 
     ``node_filter`` sees (q (N, dof), q_x (N, r)) of the nodes that passed the cheaper filters.
     """
@@ -82,6 +83,14 @@ def build_grid_graph(cell: Cell, task: Task, steps: np.ndarray, singularity_marg
 
     middle = n // 2 if can_share() and n * m >= 2 * _CHUNK_POSES else n
     both(lambda: classify(0, middle), lambda: classify(middle, n))
+    # The range ends themselves are left out: a path resting on one makes the fitted spline ring past it.
+    index = grid.indices(np.arange(n)[:, None], np.arange(m)[None, :])            # (n, m, r)
+    for a in range(len(steps)):
+        if count[a] >= 3:
+            end = (index[..., a] == 0) | (index[..., a] == count[a] - 1)
+            at_end = end[:, :, None] & (cause == ADMISSIBLE)
+            cause[at_end] = JOINT_LIMIT
+            limit_axis[at_end] = dof + a
 
     if node_filter is not None:
         idx = np.nonzero(cause == ADMISSIBLE)

@@ -47,7 +47,8 @@ class PathSolution:
 
 def solve_path(cell: Cell, frames: np.ndarray, q_p: np.ndarray, posture: int, reference: np.ndarray,
                singularity_margin: float | None = None) -> PathSolution:
-    """IK of eq. (7) at every (frame, q_p) pair with the posture kept.
+    """IK of eq. (7) at every (frame, q_p) pair with the posture kept (q_p (N,) on one redundant axis, the
+    redundant values (N, r) on several).
 
     Each axis takes the value equivalent modulo 2 pi nearest to ``reference``
     (N, robot axes), so turn variants stay continuous along the path. A point
@@ -63,9 +64,12 @@ def solve_path(cell: Cell, frames: np.ndarray, q_p: np.ndarray, posture: int, re
     q_r = branch + 2 * np.pi * np.round((reference - branch) / (2 * np.pi))
     ok = np.all(np.isfinite(q_r), axis=-1)
     ok &= np.all((q_r >= lim["min"][:dof] - 1e-12) & (q_r <= lim["max"][:dof] + 1e-12), axis=-1)
-    ok &= (q_p >= lim["min"][-1] - 1e-12) & (q_p <= lim["max"][-1] + 1e-12)
+    if q_p.ndim == 1:
+        ok &= (q_p >= lim["min"][-1] - 1e-12) & (q_p <= lim["max"][-1] + 1e-12)
+    else:
+        ok &= np.all((q_p >= lim["min"][dof:] - 1e-12) & (q_p <= lim["max"][dof:] + 1e-12), axis=-1)
     if margin > 0:
         for name, value in singularity_distances(cell, q_r, targets).items():
             bound = cell.shoulder_margin if name == "shoulder" else margin
             ok &= ~(value < bound)
-    return PathSolution(np.concatenate([q_r, q_p[:, None]], axis=-1), ok)
+    return PathSolution(np.concatenate([q_r, q_p[:, None] if q_p.ndim == 1 else q_p], axis=-1), ok)

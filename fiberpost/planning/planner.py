@@ -25,6 +25,7 @@ from ..kinematics import posture_names
 from .jitter import SmoothCourse, smooth_course
 from .graph import (ADMISSIBLE, CAUSE_NAMES, COLLISION, JOINT_LIMIT, OUT_OF_REACH, SINGULAR, LayeredGraph, NodeFilter,
                     build_graph, graph_memory, singularity_kinds)
+from .gridsearch import build_grid_graph
 from .layers import choose_layers
 from .refine import refine_profile, spline_profile
 from .smoothing import CoursePath, linear_profile, smooth
@@ -53,11 +54,16 @@ class PlanOptions:
     smooth: bool = True
     max_memory: int | None = None
     speed_scale: float = 1.0
+    track_step_mm: float | None = None
 
     def __post_init__(self) -> None:
         problem = speed_scale_problem(self.speed_scale)
         if problem is not None:
             raise FiberpostError(f"PlanOptions speed_scale: {problem}")
+        track = self.track_step_mm
+        if track is not None and (isinstance(track, bool) or not isinstance(track, (int, float))
+                                  or not math.isfinite(track) or track <= 0):
+            raise FiberpostError(f"PlanOptions track_step_mm: {track!r} is not a positive number of mm")
         for name, low in (("step_deg", 0.0), ("singularity_margin_deg", None)):
             value = getattr(self, name)
             if value is None:
@@ -72,6 +78,11 @@ class PlanOptions:
     def step(self) -> float | None:
         """The grid step in radians (None: the cell's)."""
         return None if self.step_deg is None else math.radians(self.step_deg)
+
+    @property
+    def track_step(self) -> float | None:
+        """The track's grid step in metres (None: the cell's)."""
+        return None if self.track_step_mm is None else self.track_step_mm / 1000.0
 
     @property
     def singularity_margin(self) -> float | None:
@@ -121,7 +132,11 @@ def _plan_dp(cell: Cell, task: Task, options: PlanOptions, node_filter: NodeFilt
         t1 = time.perf_counter()
         layer_task = replace(task, frames=task.frames[layers], feed=None)
         report(progress, 0.0, f"IK of {len(layers)} layers")
-        graph = build_graph(cell, layer_task, options.step, options.singularity_margin, node_filter)
+        if cell.multi_axis:
+            graph = build_grid_graph(cell, layer_task, cell.grid_steps(options.step, options.track_step),
+                                     options.singularity_margin, node_filter)
+        else:
+            graph = build_graph(cell, layer_task, options.step, options.singularity_margin, node_filter)
         t2 = time.perf_counter()
         report(progress, 0.6, "dynamic programme")
         result, graph = _search_clear(cell, graph, options.collision, layers)
@@ -134,8 +149,8 @@ def _plan_dp(cell: Cell, task: Task, options: PlanOptions, node_filter: NodeFilt
             raise PlanningError(_describe_postures(cell, task, graph, layers))
         if len(layers) == len(task):
             break
-        raw = CoursePath(cell, task, result.best.posture, linear_profile(task.fraction(layers), result.best.q[:, -1]),
-                         result.best.q[:, :-1], layers, options.singularity_margin)
+        raw = CoursePath(cell, task, result.best.posture, linear_profile(task.fraction(layers), _redundant(cell, result.best.q)),
+                         result.best.q[:, :cell.robot_dof], layers, options.singularity_margin)
         bad = np.flatnonzero(~raw.admissible())
         if bad.size == 0:
             break
@@ -397,15 +412,15 @@ def _plan_course(full_cell: Cell, written: Task, even: SmoothCourse | None, opti
     t1 = time.perf_counter()
     best = dp.best
     layers = dp.layers
-    raw = CoursePath(cell, task, best.posture, linear_profile(task.fraction(layers), best.q[:, -1]),
-                     best.q[:, :-1], layers, options.singularity_margin)
+    raw = CoursePath(cell, task, best.posture, linear_profile(task.fraction(layers), _redundant(cell, best.q)),
+                     best.q[:, :cell.robot_dof], layers, options.singularity_margin)
     # The other core meanwhile: the baselines, and the search from the best constant-rate profile.
-    side = Beside(lambda: _side_search(dp, raw, best.q[:, -1], options.smooth, with_baselines))
+    side = Beside(lambda: _side_search(dp, raw, _redundant(cell, best.q), options.smooth, with_baselines))
     variants: dict[str, float | None] = {"dp": raw.quick_time()}
     degree = None
     if options.smooth:
         report(progress, 0.4, "smoothing")
-        smoothed = smooth(raw, best.q[:, -1])
+        smoothed = smooth(raw, _redundant(cell, best.q))
         degree = smoothed.degree
         candidates = {"dp_smoothed": (smoothed.times[degree], smoothed.path)}
         floored = _floor_variant(cell, task, dp, options)
@@ -521,13 +536,18 @@ def _floor_variant(cell: Cell, task: Task, dp: DPPlan, options: PlanOptions):
     optimum = solve_posture(dp.graph, dp.best.posture, np.diff(at_layup[dp.layers]))
     if optimum.time_s is None:
         return None
-    raw = CoursePath(cell, task, optimum.posture, linear_profile(task.fraction(dp.layers), optimum.q[:, -1]),
-                     optimum.q[:, :-1], dp.layers, options.singularity_margin)
+    raw = CoursePath(cell, task, optimum.posture, linear_profile(task.fraction(dp.layers), _redundant(cell, optimum.q)),
+                     optimum.q[:, :cell.robot_dof], dp.layers, options.singularity_margin)
     try:
-        smoothed = smooth(raw, optimum.q[:, -1])
+        smoothed = smooth(raw, _redundant(cell, optimum.q))
     except PlanningError:
         return None
     return smoothed.times[smoothed.degree], smoothed.path
+
+
+def _redundant(cell: Cell, q: np.ndarray) -> np.ndarray:
+    """The redundant axes' columns of node values (L, axes): q_p (L,) on one axis, (L, r) on several."""
+    return q[:, -1] if not cell.multi_axis else q[:, cell.robot_dof:]
 
 
 def _check_task_fits_cell(cell: Cell, task: Task) -> None:

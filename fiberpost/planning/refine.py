@@ -46,12 +46,12 @@ def spline_profile(control: np.ndarray):
 def refine_profile(start: CoursePath, control_points: int = CONTROL_POINTS,
                    max_evaluations: int = MAX_EVALUATIONS, progress: Progress | None = None) -> Refinement:
     """Nelder-Mead over the control values of q_p; returns the best admissible path found (maybe the start)."""
-    control0 = start.profile(np.linspace(0.0, 1.0, control_points))
+    control0 = start.profile(np.linspace(0.0, 1.0, control_points))      # (C,), or (C, r) on several axes
     start_time = start.quick_time()
     cache: dict[bytes, float] = {}
 
     def candidate(control: np.ndarray) -> CoursePath:
-        return start.with_profile(spline_profile(control))
+        return start.with_profile(spline_profile(np.reshape(control, control0.shape)))
 
     def objective(control: np.ndarray) -> float:
         key = np.round(control, 12).tobytes()
@@ -66,4 +66,4 @@ def refine_profile(start: CoursePath, control_points: int = CONTROL_POINTS,
     if start_time is not None and start_time <= best_time:
         return Refinement(start, start_time, start_time, len(cache))
     return Refinement(candidate(result.x), start_time if start_time is not None else float("nan"),
-                      best_time, len(cache), np.asarray(result.x))
+                      best_time, len(cache), np.reshape(result.x, control0.shape))

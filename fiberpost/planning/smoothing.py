@@ -28,7 +28,8 @@ from .timing import segment_layup, time_optimal
 MAX_DEGREE = 12
 QUICK_STRIDE = 2
 Profile = Callable[[np.ndarray], np.ndarray]
-"""q_p (rad) at course fractions u in [0, 1] (:meth:`fiberpost.task.Task.fraction`)."""
+"""q_p (rad) at course fractions u in [0, 1] (:meth:`fiberpost.task.Task.fraction`): (N,), or (N, r) on a cell
+with several redundant axes (radians and metres)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -104,7 +105,10 @@ class CoursePath:
 
 
 def linear_profile(u: np.ndarray, q_p: np.ndarray) -> Profile:
-    """The DP path itself: q_p interpolated linearly between the layers (at course fractions u)."""
+    """The DP path itself: q_p interpolated linearly between the layers (at course fractions u); on several
+    redundant axes q_p (L, r) and the profile's values (N, r)."""
+    if q_p.ndim == 2:
+        return lambda x: np.stack([np.interp(x, u, col) for col in q_p.T], axis=-1)
     return lambda x: np.interp(x, u, q_p)
 
 
@@ -112,6 +116,8 @@ def polynomial_profile(u: np.ndarray, q_p: np.ndarray, degree: int) -> Profile:
     """Least-squares polynomial of the given degree through q_p at the layers' course fractions u (scaled to
     [-1, 1]; Chebyshev basis)."""
     coef = np.polynomial.chebyshev.chebfit(2.0 * u - 1.0, q_p, degree)
+    if q_p.ndim == 2:      # one polynomial per redundant axis, (N, r)
+        return lambda x: np.polynomial.chebyshev.chebval(2.0 * np.asarray(x, dtype=float) - 1.0, coef).T
     return lambda x: np.polynomial.chebyshev.chebval(2.0 * np.asarray(x, dtype=float) - 1.0, coef)
 
 

@@ -25,6 +25,7 @@ from ..course import ragged_ranges
 from ..errors import PlanningError
 from ..spline import CubicSpline
 from ..task import Task, segment_speed_limits
+from ..units import to_user, unit
 from ..trajectory import Trajectory
 from .. import kernels
 
@@ -148,8 +149,9 @@ def _segment_ratios(cell: Cell, traj: Trajectory, lim: dict[str, np.ndarray], la
         near = f", after task frame {int(traj.task_index[rows[-1]])}" if rows.size else ""
         raise PlanningError(
             f"the fitted spline leaves the range of {traj.axes[j]} between knots {k} and {k + 1} "
-            f"(t = {traj.t[k]:.3f}-{traj.t[k + 1]:.3f} s{near}): {math.degrees(reached):.3f} deg, beyond its "
-            f"{'max' if high else 'min'} {math.degrees(bound):.3f} deg; the path runs that close to the limit "
+            f"(t = {traj.t[k]:.3f}-{traj.t[k + 1]:.3f} s{near}): {to_user(traj.axes[j], reached):.3f} "
+            f"{unit(traj.axes[j])}, beyond its {'max' if high else 'min'} {to_user(traj.axes[j], bound):.3f} "
+            f"{unit(traj.axes[j])}; the path runs that close to the limit "
             f"there: move the course away from it ([part] mount, --place, the positioner's base), or widen the "
             f"range in [limits] if the robot allows")
     if layup is not None:
