@@ -42,7 +42,7 @@ import numpy as np
 from .cell import Cell
 from .errors import CellError, FiberpostError
 from .geometry import rot_x, rot_y, rot_z, transform
-from .kinematics import forward
+from .kinematics import forward, redundant_values, robot_base_in_world
 from .kinematics.chain import positioner_pose
 from .kinematics.links import read_chain
 from .mesh import read_stl
@@ -300,8 +300,10 @@ def _carrier_poses(cell: Cell, carriers: list[str], q: np.ndarray) -> np.ndarray
     out = np.empty((len(q), len(carriers), 4, 4))
     links = [c for c in carriers if c not in ("world", "workpiece", "positioner")]
     if links:
-        link_poses = cell.robot_base @ read_chain(cell.urdf).poses(links, cell.joints, q[:, :-1])
-    flange = cell.positioner_base @ positioner_pose(cell, q[:, -1])
+        base = robot_base_in_world(cell, redundant_values(cell, q))
+        base = base[:, None] if base.ndim == 3 else base
+        link_poses = base @ read_chain(cell.urdf).poses(links, cell.joints, q[:, :cell.robot_dof])
+    flange = cell.positioner_base @ positioner_pose(cell, redundant_values(cell, q))
     for k, carrier in enumerate(carriers):
         if carrier == "world":
             out[:, k] = np.eye(4)
@@ -322,7 +324,7 @@ def _frame_path(carrier: str) -> str:
 
 def tcp_in_world(cell: Cell, q: np.ndarray) -> np.ndarray:
     """The TCP's world position (N, 3) for axis values q (N, axes)."""
-    flange = cell.robot_base @ forward(cell, q[:, :-1])
+    flange = robot_base_in_world(cell, redundant_values(cell, q)) @ forward(cell, q[:, :cell.robot_dof])
     return flange[:, :3, :3] @ cell.tcp[:3, 3] + flange[:, :3, 3]
 
 

@@ -29,7 +29,7 @@ def plan_report(cell: Cell, task: Task, plan: DPPlan, options: PlanOptions,
     graph = plan.graph
     margin = cell.singularity_margin if options.singularity_margin is None else options.singularity_margin
     removed = np.bincount(graph.cause.ravel(), minlength=len(CAUSE_NAMES))
-    return {
+    record = {
         "cell": cell.name,
         "task": task.name,
         "frames": len(task),
@@ -65,6 +65,27 @@ def plan_report(cell: Cell, task: Task, plan: DPPlan, options: PlanOptions,
         },
         "timing_s": {k: round(v, 4) for k, v in timing_s.items()},
     }
+    if plan.grid_search is not None:
+        record["settings"]["grid"] = _grid_record(cell, plan.grid_search)
+    return record
+
+
+def _grid_record(cell: Cell, found) -> dict[str, Any]:
+    """report.json's settings.grid: the redundant axes' grid and how it was searched (several axes only)."""
+    from .units import to_user, unit
+
+    axes = cell.redundant
+    out: dict[str, Any] = {
+        "axes": {a: {"step": round(to_user(a, s), 9), "unit": unit(a), "samples": c}
+                 for a, s, c in zip(axes, found.steps, found.counts)},
+        "method": found.method,
+        "nodes_evaluated": found.nodes,
+        "exact": found.exact,
+        "lower_bound_s": None if found.lower_bound_s is None else round(found.lower_bound_s, 9),
+    }
+    if found.method == "coarse to fine":
+        out.update({"coarse_factor": found.factor, "band_samples": 2 * found.band + 1, "band_rounds": found.rounds})
+    return out
 
 
 def _seconds(value: float | None) -> float | None:

@@ -177,6 +177,26 @@ def _speed_scale(fn):
                              "controller's override.")(fn)
 
 
+def _step_option(fn):
+    return click.option("--step", type=float, default=None, metavar="DEG",
+                        help="Positioner (E1) sampling step in degrees; default: the cell's [planning] "
+                             "step_deg.")(fn)
+
+
+def _track_step(fn):
+    return click.option("--track-step", "track_step", type=float, default=None, metavar="MM",
+                        help="Track (T1) sampling step in mm, on a cell with a [track]; default: its "
+                             "[track] step_mm (10).")(fn)
+
+
+def _checked_steps(step: float | None, track_step: float | None) -> None:
+    """--step and --track-step must be positive numbers."""
+    if step is not None and not (math.isfinite(step) and step > 0):
+        raise click.BadParameter(f"must be a positive number of degrees, got {step}", param_hint="--step")
+    if track_step is not None and not (math.isfinite(track_step) and track_step > 0):
+        raise click.BadParameter(f"must be a positive number of mm, got {track_step}", param_hint="--track-step")
+
+
 def _scale_text(factor: float) -> str:
     """What the summary lines add at a speed scale below 1."""
     return "" if factor == 1 else f"; speed scale {factor:g} (commissioning)"

@@ -8,8 +8,9 @@ from pathlib import Path
 
 import click
 
-from .common import (_Command, _OutPath, _bar, _budgeted, _clearance, _force, _inputs, _load, _off_surface, _placing,
-                     _quiet, _replay_warnings, _said_cell, _scale_text, _speed_scale, _with_clearance)
+from .common import (_checked_steps, _Command, _OutPath, _bar, _budgeted, _clearance, _force, _inputs, _load,
+                     _off_surface, _placing, _quiet, _replay_warnings, _said_cell, _scale_text, _speed_scale,
+                     _step_option, _track_step, _with_clearance)
 
 
 @click.command(cls=_Command)
@@ -17,8 +18,8 @@ from .common import (_Command, _OutPath, _bar, _budgeted, _clearance, _force, _i
 @click.argument("task", required=False)
 @click.option("-o", "--out", "out", required=True, type=_OutPath(file_okay=False, path_type=Path),
               help="Output folder (created if missing).")
-@click.option("--step", type=float, default=None, metavar="DEG",
-              help="Positioner (E1) sampling step in degrees; default: the cell's [planning] step_deg.")
+@_step_option
+@_track_step
 @click.option("--singularity-margin", type=float, default=None, metavar="DEG",
               help="Wrist and elbow singularity margin in degrees; default: the cell's "
                    "[planning] singularity_margin_deg; 0 switches every singularity filter off.")
@@ -35,7 +36,7 @@ from .common import (_Command, _OutPath, _bar, _budgeted, _clearance, _force, _i
 @_quiet
 @_force
 @_budgeted
-def plan(cell: str, task: str | None, out: Path, step: float | None,
+def plan(cell: str, task: str | None, out: Path, step: float | None, track_step: float | None,
          singularity_margin: float | None, no_collision: bool, clearance: float | None, no_smooth: bool,
          dt: float, place: str | None, normals: str | None, speed_scale: float, quiet: bool, force: bool) -> None:
     """Plan the time-optimal motion of CELL along TASK (default: the cell's task).
@@ -49,8 +50,7 @@ def plan(cell: str, task: str | None, out: Path, step: float | None,
     from ..report import plan_files
 
     t0 = time.perf_counter()
-    if step is not None and not (math.isfinite(step) and step > 0):
-        raise click.BadParameter(f"must be a positive number of degrees, got {step}", param_hint="--step")
+    _checked_steps(step, track_step)
     if singularity_margin is not None and not (math.isfinite(singularity_margin) and 0 <= singularity_margin < 90):
         raise click.BadParameter(f"must be in [0, 90) degrees, got {singularity_margin}",
                                  param_hint="--singularity-margin")
@@ -65,6 +65,7 @@ def plan(cell: str, task: str | None, out: Path, step: float | None,
         _off_surface(the_cell, the_task)
         options = PlanOptions(
             step_deg=step,
+            track_step_mm=track_step,
             singularity_margin_deg=singularity_margin,
             collision=not no_collision,
             smooth=not no_smooth,

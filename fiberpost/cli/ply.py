@@ -6,8 +6,9 @@ from pathlib import Path
 
 import click
 
-from .common import (_Command, _OutPath, _budgeted, _can_option, _clearance, _force, _inputs, _placing,
-                     _replay_warnings, _said_cell, _scale_text, _speed_scale, _with_clearance)
+from .common import (_checked_steps, _Command, _OutPath, _budgeted, _can_option, _clearance, _force, _inputs,
+                     _placing, _replay_warnings, _said_cell, _scale_text, _speed_scale, _step_option, _track_step,
+                     _with_clearance)
 
 
 @click.command(cls=_Command)
@@ -24,6 +25,8 @@ from .common import (_Command, _OutPath, _budgeted, _can_option, _clearance, _fo
               help="Program language; default: the cell's [controller] vendor.")
 @click.option("--name", default=None, help="Program name; default: the cell's [controller] program.")
 @click.option("--no-collision", is_flag=True, help="Plan and link without the collision check.")
+@_step_option
+@_track_step
 @_can_option
 @_clearance()
 @_placing
@@ -31,7 +34,8 @@ from .common import (_Command, _OutPath, _budgeted, _can_option, _clearance, _fo
 @_force
 @_budgeted
 def ply(cell: str, ply_path: str, out: Path, jobs: int | None, scheduler: str | None, quiet: bool,
-        target: str | None, name: str | None, no_collision: bool, can: bool, clearance: float | None,
+        target: str | None, name: str | None, no_collision: bool, step: float | None, track_step: float | None,
+        can: bool, clearance: float | None,
         place: str | None, normals: str | None, speed_scale: float, force: bool) -> None:
     """Plan every course of a PLY (a folder of course files, or a CSV with a course column) and link them.
 
@@ -42,6 +46,7 @@ def ply(cell: str, ply_path: str, out: Path, jobs: int | None, scheduler: str | 
     before anything is written. The output is the same whatever --jobs or
     --scheduler.
     """
+    _checked_steps(step, track_step)
     import dataclasses
 
     from ..progress import ProgressBar
@@ -66,7 +71,8 @@ def ply(cell: str, ply_path: str, out: Path, jobs: int | None, scheduler: str | 
     the_ply = dataclasses.replace(the_ply, courses=tuple(prepare_course(the_cell, c, placement, normals)
                                                          for c in the_ply.courses))
     progress = None if quiet else ProgressBar(f"planning {len(the_ply)} courses and their links").count
-    result = plan_ply(the_cell, the_ply, PlanOptions(collision=not no_collision, speed_scale=speed_scale), jobs,
+    result = plan_ply(the_cell, the_ply, PlanOptions(step_deg=step, track_step_mm=track_step, collision=not no_collision,
+                                                           speed_scale=speed_scale), jobs,
                       scheduler, progress)
     files = ply_files(the_cell, result)
     chosen = None

@@ -6,9 +6,9 @@ from pathlib import Path
 
 import click
 
-from .common import (_Command, _OutPath, _bar, _budgeted, _can_option, _clearance, _cosim_options, _fmu_options,
-                     _force, _inputs, _load, _off_surface, _placing, _quiet, _replay_warnings, _said_cell,
-                     _scale_text, _speed_scale, _with_clearance)
+from .common import (_checked_steps, _Command, _OutPath, _bar, _budgeted, _can_option, _clearance, _cosim_options,
+                     _fmu_options, _force, _inputs, _load, _off_surface, _placing, _quiet, _replay_warnings,
+                     _said_cell, _scale_text, _speed_scale, _step_option, _track_step, _with_clearance)
 
 
 @click.command(cls=_Command)
@@ -23,6 +23,8 @@ from .common import (_Command, _OutPath, _bar, _budgeted, _can_option, _clearanc
               help="A folder of your own program templates, searched first.")
 @click.option("--max-lines", type=click.IntRange(min=20), default=None, metavar="N",
               help="Lines per program file before it is split into parts (default: KRL no limit, RAPID 5000).")
+@_step_option
+@_track_step
 @_fmu_options
 @_can_option
 @_clearance()
@@ -32,7 +34,7 @@ from .common import (_Command, _OutPath, _bar, _budgeted, _can_option, _clearanc
 @_force
 @_budgeted
 def run(cell: str, task: str | None, out: Path, target: str | None, name: str | None,
-        templates: Path | None, max_lines: int | None, fmu_path: Path | None, input_name: str, output_name: str,
+        templates: Path | None, max_lines: int | None, step: float | None, track_step: float | None, fmu_path: Path | None, input_name: str, output_name: str,
         torque_name: str | None, can: bool, clearance: float | None, place: str | None, normals: str | None,
         speed_scale: float, quiet: bool, force: bool) -> None:
     """Plan CELL along TASK, write the robot program, co-simulate the positioner and write its CAN stream.
@@ -47,6 +49,7 @@ def run(cell: str, task: str | None, out: Path, target: str | None, name: str | 
     from ..planning.planner import PlanOptions
     from ..post import PostOptions
 
+    _checked_steps(step, track_step)
     bar = None
     try:
         the_cell, the_task = _load(cell, task, place, normals)
@@ -55,7 +58,8 @@ def run(cell: str, task: str | None, out: Path, target: str | None, name: str | 
         the_cell = _with_clearance(the_cell, clearance)
         _off_surface(the_cell, the_task)
         bar = _bar(quiet, f"run {the_task.name}")
-        job = run_job(the_cell, the_task, PlanOptions(speed_scale=speed_scale), target=target,
+        job = run_job(the_cell, the_task, PlanOptions(step_deg=step, track_step_mm=track_step, speed_scale=speed_scale),
+                      target=target,
                       post_options=PostOptions(name, templates, max_lines=max_lines), progress=bar,
                       cosim_options=_cosim_options(fmu_path, input_name, output_name, torque_name), can=can)
     finally:

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -185,3 +186,51 @@ _GRID = kernels.load("fiberpost.planning._dp", "fp_solve_grid", ctypes.c_int, [
     kernels.I64, kernels.F64, kernels.F64, kernels.I64, kernels.F64, kernels.F64, kernels.U8, kernels.F64, kernels.F64,
     kernels.I64,
 ])
+
+
+FULL_GRID_NODES = 20_000
+"""Grids of up to this many nodes a layer are searched whole (exact over the grid); larger ones coarse to fine."""
+COARSE_NODES = 8_000
+"""The coarse grid of a coarse-to-fine search has up to this many nodes a layer."""
+REFINE_ROUNDS = 4
+
+
+@dataclass(frozen=True)
+class GridSearch:
+    """How the grid of several redundant axes was searched (report.json ``search_grid``).
+
+    ``steps`` (SI) and ``counts`` of the grid asked for; ``method`` "whole grid" or "coarse to fine" (then the
+    coarse grid's ``factor`` and the band's half width ``band`` in grid steps, ``rounds`` of the band moved to
+    the last optimum); ``nodes`` every node evaluated (IK solved: grid nodes times postures, every graph
+    built); ``lower_bound_s`` the search's proven lower bound over the graph it searched last and
+    ``exact`` whether it meets the optimum.
+    """
+
+    steps: tuple[float, ...]
+    counts: tuple[int, ...]
+    method: str
+    nodes: int
+    factor: int = 1
+    band: int = 0
+    rounds: int = 0
+    coarse_time_s: float | None = None
+    time_s: float | None = None
+    lower_bound_s: float | None = None
+    exact: bool = True
+
+
+def coarse_factor(counts: np.ndarray) -> int:
+    """The step multiple of the coarse grid: the smallest integer c with prod(ceil(counts / c)) <= COARSE_NODES."""
+    c = 1
+    while np.prod(np.ceil(counts / c)) > COARSE_NODES:
+        c += 1
+    return c
+
+
+def band_origin(graph: LayeredGraph, k: np.ndarray, fine_counts: np.ndarray, fine_steps: np.ndarray,
+                band: int) -> np.ndarray:
+    """Per layer, the origin (fine grid indices) of a box of 2 band + 1 samples centred on the node k of a path
+    through ``graph`` (its values put on the fine grid), kept inside the grid."""
+    values = graph.grid.values(np.arange(graph.frames), k)                         # (n, r)
+    centre = np.round((values - graph.grid.lo) / fine_steps).astype(np.int64)
+    return np.clip(centre - band, 0, np.maximum(fine_counts - (2 * band + 1), 0))

@@ -25,7 +25,8 @@ from ..kinematics import posture_names
 from .jitter import SmoothCourse, smooth_course
 from .graph import (ADMISSIBLE, CAUSE_NAMES, COLLISION, JOINT_LIMIT, OUT_OF_REACH, SINGULAR, LayeredGraph, NodeFilter,
                     build_graph, graph_memory, singularity_kinds)
-from .gridsearch import build_grid_graph
+from .gridsearch import (FULL_GRID_NODES, REFINE_ROUNDS, GridSearch, band_origin, build_grid_graph, coarse_factor,
+                         grid_counts)
 from .layers import choose_layers
 from .refine import refine_profile, spline_profile
 from .smoothing import CoursePath, linear_profile, smooth
@@ -103,6 +104,7 @@ class DPPlan:
     acceleration_ratio: np.ndarray    # (dof + 1,) the check of eq. (14) on the chosen path
     layers: np.ndarray
     timing_s: dict[str, float] = field(default_factory=dict)
+    grid_search: GridSearch | None = None      # several redundant axes: how their grid was searched
 
 
 _LAYER_ROUNDS = 8
@@ -132,14 +134,15 @@ def _plan_dp(cell: Cell, task: Task, options: PlanOptions, node_filter: NodeFilt
         t1 = time.perf_counter()
         layer_task = replace(task, frames=task.frames[layers], feed=None)
         report(progress, 0.0, f"IK of {len(layers)} layers")
+        grid_search = None
         if cell.multi_axis:
-            graph = build_grid_graph(cell, layer_task, cell.grid_steps(options.step, options.track_step),
-                                     options.singularity_margin, node_filter)
+            result, graph, grid_search = _search_grid(cell, layer_task, options, node_filter, layers)
+            t2 = time.perf_counter()
         else:
             graph = build_graph(cell, layer_task, options.step, options.singularity_margin, node_filter)
-        t2 = time.perf_counter()
-        report(progress, 0.6, "dynamic programme")
-        result, graph = _search_clear(cell, graph, options.collision, layers)
+            t2 = time.perf_counter()
+            report(progress, 0.6, "dynamic programme")
+            result, graph = _search_clear(cell, graph, options.collision, layers)
         timing["graph"] += t2 - t1
         timing["search"] += time.perf_counter() - t2
         if result.best is None:  # every posture fails; say why: a frame without any node, or where each fails
@@ -161,8 +164,61 @@ def _plan_dp(cell: Cell, task: Task, options: PlanOptions, node_filter: NodeFilt
     return DPPlan(
         graph=graph, best=best, postures=result.postures, t=t,
         acceleration_ratio=acceleration_ratio(q, graph.velocity, graph.acceleration), layers=layers,
-        timing_s=timing,
+        timing_s=timing, grid_search=grid_search,
     )
+
+
+def _search_grid(cell: Cell, task: Task, options: PlanOptions, node_filter: NodeFilter | None,
+                 layers: np.ndarray) -> tuple[SearchResult, LayeredGraph, GridSearch]:
+    """The search over several redundant axes (:mod:`~fiberpost.planning.gridsearch`): the whole grid where it
+    has up to FULL_GRID_NODES nodes a layer; else the grid at a coarse multiple of the steps first, then the
+    fine grid in a band of 2 c + 1 samples an axis around the coarse optimum, moved to each new optimum until
+    it stays (up to REFINE_ROUNDS). Each graph is searched with the collision check (:func:`_search_clear`)."""
+    steps = cell.grid_steps(options.step, options.track_step)
+    counts = grid_counts(cell, steps)
+    margin = options.singularity_margin
+    t0 = time.perf_counter()
+    if int(np.prod(counts)) <= FULL_GRID_NODES:
+        graph = build_grid_graph(cell, task, steps, margin, node_filter)
+        result, graph = _search_clear(cell, graph, options.collision, layers)
+        return result, graph, GridSearch(tuple(steps), tuple(int(c) for c in counts), "whole grid",
+                                         int(graph.cause.size), time_s=time.perf_counter() - t0,
+                                         **_bound(result))
+    factor = coarse_factor(counts)
+    coarse = build_grid_graph(cell, task, steps * factor, margin, node_filter)
+    result, coarse = _search_clear(cell, coarse, options.collision, layers)
+    nodes = int(coarse.cause.size)
+    coarse_time = time.perf_counter() - t0
+    if result.best is None:
+        return result, coarse, GridSearch(tuple(steps), tuple(int(c) for c in counts), "coarse to fine", nodes,
+                                          factor, coarse_time_s=coarse_time, time_s=coarse_time, exact=False)
+    band = 2 * factor
+    dims = tuple(int(d) for d in np.minimum(2 * band + 1, counts))
+    origin, graph, rounds = band_origin(coarse, result.best.k, counts, steps, band), coarse, 0
+    fine_result = result
+    for rounds in range(1, REFINE_ROUNDS + 1):
+        graph = build_grid_graph(cell, task, steps, margin, node_filter, origin, dims)
+        nodes += int(graph.cause.size)
+        fine_result, graph = _search_clear(cell, graph, options.collision, layers)
+        if fine_result.best is None:
+            break
+        moved = band_origin(graph, fine_result.best.k, counts, steps, band)
+        if np.array_equal(moved, origin):
+            break
+        origin = moved
+    if fine_result.best is None or (result.best.time_s is not None and fine_result.best.time_s > result.best.time_s):
+        fine_result, graph = result, coarse          # the band cannot do worse than the coarse path it holds
+    return fine_result, graph, GridSearch(tuple(steps), tuple(int(c) for c in counts), "coarse to fine", nodes,
+                                          factor, band, rounds, coarse_time, time.perf_counter() - t0,
+                                          **_bound(fine_result))
+
+
+def _bound(result: SearchResult) -> dict:
+    """The best posture's proven lower bound and whether it is exact (GridSearch's fields)."""
+    best = result.best
+    if best is None:
+        return {"exact": False}
+    return {"lower_bound_s": best.lower_bound_s, "exact": best.exact}
 
 
 _FRAME_BYTES = 3000
