@@ -191,6 +191,60 @@ FP_EXPORT int fp_solve_course(int n, int m, int P, int width, int nv, int dof, c
     return 0;
 }
 
+/* Joint envelopes of a layer: per robot joint j, the previous layer's node values sorted (val), with
+ * pre[i] = min_{i' <= i} dl - val / v_j and suf[i] = min_{i' >= i} dl + val / v_j, so that the least
+ * dl + |x - val| / v_j over every predecessor (eq. 12's term of joint j: a lower bound of any edge into a
+ * node whose joint j is at x) is a binary search away. It bounds the nodes a whole turn of a joint away
+ * from every predecessor (another turn variant) from below as tightly as the turn costs. */
+typedef struct { double value, low; } pair_t;
+
+static int pair_cmp(const void *a, const void *b)
+{
+    double x = ((const pair_t *)a)->value, y = ((const pair_t *)b)->value;
+    return (x > y) - (x < y);
+}
+
+static int64_t envelope(int64_t count, int dof, int j, const double *q, const double *dl, const double *inv_v,
+                        pair_t *work, double *val, double *pre, double *suf)
+{
+    int64_t n = 0;
+    for (int64_t node = 0; node < count; ++node) {
+        if (!(dl[node] < INFINITY)) continue;
+        work[n].value = q[node * dof + j];
+        work[n].low = dl[node];
+        ++n;
+    }
+    qsort(work, (size_t)n, sizeof(pair_t), pair_cmp);
+    double run = INFINITY;
+    for (int64_t i = 0; i < n; ++i) {
+        val[i] = work[i].value;
+        double v = work[i].low - work[i].value * inv_v[j];
+        if (v < run) run = v;
+        pre[i] = run;
+    }
+    run = INFINITY;
+    for (int64_t i = n - 1; i >= 0; --i) {
+        double v = work[i].low + work[i].value * inv_v[j];
+        if (v < run) run = v;
+        suf[i] = run;
+    }
+    return n;
+}
+
+static double envelope_bound(int64_t n, const double *val, const double *pre, const double *suf, double x,
+                             double inv_v)
+{
+    int64_t lo = 0, hi = n;            /* the first index with val > x */
+    while (lo < hi) {
+        int64_t mid = (lo + hi) / 2;
+        if (val[mid] > x) hi = mid; else lo = mid + 1;
+    }
+    double bound = INFINITY;
+    if (lo > 0) bound = pre[lo - 1] + x * inv_v;
+    if (lo < n && suf[lo] - x * inv_v < bound) bound = suf[lo] - x * inv_v;
+    return bound;
+}
+
 /* A lower bound of d + ext(delta) over the predecessors of a target (grid coordinates coord) whose offsets
  * cost at least e: each has an axis a with |delta_a| >= ceil(e / w_a), so lies at local coordinate x' <=
  * x - c_a or x' >= x + c_a of layer i (x the target's, local to it), where its cost is at least the running
@@ -261,8 +315,19 @@ FP_EXPORT int fp_solve_grid(int n, int m, int P, int width, int nv, int dof, int
     double *marginal = malloc(sizeof(double) * (size_t)total_dims * 3);
     if (!marginal) return 3;
     double *left = marginal + total_dims, *right = left + total_dims;
+    pair_t *pairs = malloc(sizeof(pair_t) * (size_t)layer);
+    double *env = malloc(sizeof(double) * (size_t)layer * 3 * dof);
+    int64_t env_n[64];
+    if (!pairs || !env || dof > 64) {
+        free(marginal);
+        free(pairs);
+        free(env);
+        return 3;
+    }
     if (!layer_nodes(0, m, P, width, nv, dof, values, cause, p, column, q_prev, mask_work)) {
         free(marginal);
+        free(pairs);
+        free(env);
         return 1;
     }
     for (int64_t node = 0; node < layer; ++node) {
@@ -272,6 +337,8 @@ FP_EXPORT int fp_solve_grid(int n, int m, int P, int width, int nv, int dof, int
     for (int i = 0; i + 1 < n; ++i) {
         if (!layer_nodes(i + 1, m, P, width, nv, dof, values, cause, p, column, q_next, mask_work)) {
             free(marginal);
+            free(pairs);
+            free(env);
             return 1;
         }
         double lmin = INFINITY;
@@ -288,6 +355,10 @@ FP_EXPORT int fp_solve_grid(int n, int m, int P, int width, int nv, int dof, int
                 if (low < marginal[x]) marginal[x] = low;
                 rest /= dims[a];
             }
+        }
+        for (int j = 0; j < dof; ++j) {
+            double *e0 = env + (size_t)j * 3 * layer;
+            env_n[j] = envelope(layer, dof, j, q_prev, dl, inv_v, pairs, e0, e0 + layer, e0 + 2 * layer);
         }
         for (int a = 0; a < r; ++a) {
             double run = INFINITY;
@@ -325,6 +396,19 @@ FP_EXPORT int fp_solve_grid(int n, int m, int P, int width, int nv, int dof, int
                 }
                 continue;
             }
+            /* rb[c]: the joints' envelopes, a lower bound over every predecessor of node (t, c). */
+            double rb[64];
+            for (int c = 0; c < nv; ++c) {
+                rb[c] = -INFINITY;
+                int64_t node = (int64_t)t * nv + c;
+                if (!mask_work[node]) continue;
+                for (int j = 0; j < dof; ++j) {
+                    const double *e0 = env + (size_t)j * 3 * layer;
+                    double b = envelope_bound(env_n[j], e0, e0 + layer, e0 + 2 * layer, q_next[node * dof + j],
+                                              inv_v[j]);
+                    if (b > rb[c]) rb[c] = b;
+                }
+            }
             int proved = 0;
             double ring_e = -1.0, ring = -INFINITY;
             for (int k = 0; k < K; ++k) {
@@ -338,7 +422,7 @@ FP_EXPORT int fp_solve_grid(int n, int m, int P, int width, int nv, int dof, int
                 }
                 int open = 0;
                 for (int c = 0; c < nv; ++c)
-                    if (mask_work[(int64_t)t * nv + c] && ring < best_u[c]) open = 1;
+                    if (mask_work[(int64_t)t * nv + c] && (ring > rb[c] ? ring : rb[c]) < best_u[c]) open = 1;
                 if (!open) {
                     proved = 1;
                     break;
@@ -364,7 +448,11 @@ FP_EXPORT int fp_solve_grid(int n, int m, int P, int width, int nv, int dof, int
                     for (int c = 0; c < nv; ++c) {
                         int64_t node = (int64_t)t * nv + c;
                         if (!mask_work[node]) continue;
-                        double w = edge(q_next + node * dof, qp, inv_v, dof, base, INFINITY);
+                        /* abandoned (INFINITY) once it can improve neither value */
+                        double room = best_l[c] - lp, room_u = best_u[c] - up;
+                        if (room_u > room) room = room_u;
+                        if (!(base < room)) continue;
+                        double w = edge(q_next + node * dof, qp, inv_v, dof, base, room);
                         if (!(lp + w < best_l[c]) && !(up + w < best_u[c])) continue;
                         int banned = 0;
                         for (int64_t b = 0; b < nb; ++b)
@@ -392,8 +480,8 @@ FP_EXPORT int fp_solve_grid(int n, int m, int P, int width, int nv, int dof, int
                     pred_next[node] = -1;
                     continue;
                 }
-                double low = best_l[c];
-                if (!proved && outside < low) low = outside;
+                double low = best_l[c], rest = outside > rb[c] ? outside : rb[c];
+                if (!proved && rest < low) low = rest;
                 du_work[node] = best_u[c];
                 dl_work[node] = low;
                 pred_next[node] = arg[c];
@@ -408,6 +496,8 @@ FP_EXPORT int fp_solve_grid(int n, int m, int P, int width, int nv, int dof, int
         }
         if (!any) {
             free(marginal);
+            free(pairs);
+            free(env);
             return 1;
         }
         double *swap = q_prev;
@@ -415,6 +505,8 @@ FP_EXPORT int fp_solve_grid(int n, int m, int P, int width, int nv, int dof, int
         q_next = swap;
     }
     free(marginal);
+    free(pairs);
+    free(env);
     *exact_out = exact;
     return 0;
 }

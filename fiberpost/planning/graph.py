@@ -134,6 +134,7 @@ class Grid:
     count: np.ndarray
     dims: tuple[int, ...]
     origin: np.ndarray
+    prove: bool = True          # search until the optimum is proven (False: one pass, a coarse grid's seed)
 
     @property
     def size(self) -> int:

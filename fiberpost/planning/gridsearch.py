@@ -47,10 +47,11 @@ def grid_counts(cell: Cell, steps: np.ndarray) -> np.ndarray:
 
 def build_grid_graph(cell: Cell, task: Task, steps: np.ndarray, singularity_margin: float | None = None,
                      node_filter: NodeFilter | None = None, origin: np.ndarray | None = None,
-                     dims: tuple[int, ...] | None = None) -> LayeredGraph:
+                     dims: tuple[int, ...] | None = None, prove: bool = True) -> LayeredGraph:
     """IK of eq. (11) for every task frame, every node of the redundant axes' grid (the whole grid, or each
     layer's box of ``dims`` samples at ``origin`` (n, r)) and every posture; inadmissible nodes marked, the
-    samples at the ends of a redundant axis's range among them (a joint limit).
+    samples at the ends of a redundant axis's range among them (a joint limit). ``prove`` False: the search
+    runs one pass and keeps its gap (a coarse grid that only seeds the fine search).
 
     ``node_filter`` sees (q (N, dof), q_x (N, r)) of the nodes that passed the cheaper filters.
     """
@@ -63,7 +64,7 @@ def build_grid_graph(cell: Cell, task: Task, steps: np.ndarray, singularity_marg
     if origin is None:
         origin, dims = np.zeros((n, len(steps)), dtype=np.int64), tuple(int(c) for c in count)
     grid = Grid(lo=lim["min"][dof:].copy(), step=steps, count=count, dims=tuple(int(d) for d in dims),
-                origin=np.asarray(origin, dtype=np.int64))
+                origin=np.asarray(origin, dtype=np.int64), prove=prove)
     m, postures = grid.size, len(posture_names(cell))
     shape = (n, m, postures)
     axis_values = tuple(shared_empty(shape + (turn_count(lim["min"][j], lim["max"][j]),), float)
@@ -148,7 +149,11 @@ def solve_grid_posture(graph: LayeredGraph, posture: int, segment_floor: np.ndar
     ban_start = np.searchsorted(ban[:, 0], np.arange(n + 1)).astype(np.int64)
     dims = np.array(grid.dims, dtype=np.int64)
     origin = np.ascontiguousarray(grid.origin, dtype=np.int64)
-    tau = 4.0 * float(np.max(weights)) if tau is None else tau
+    if tau is None:
+        # A band (a box smaller than the grid) is scanned whole: one pass, exact over it. A whole grid starts
+        # at four steps an axis and doubles until proven.
+        whole = tuple(grid.dims) == tuple(int(c) for c in grid.count)
+        tau = 4.0 * float(np.max(weights)) if whole else float(np.max(span * weights))
     while True:
         offsets, cost, beyond, half = grid_offsets(weights, span, tau)
         du, dl = np.empty((m, nv)), np.empty((m, nv))
@@ -163,8 +168,9 @@ def solve_grid_posture(graph: LayeredGraph, posture: int, segment_floor: np.ndar
             raise MemoryError("fp_solve_grid: more than 8 redundant axes or 64 turn variants, or out of memory")
         upper = float(np.min(du)) if status == 0 else math.inf
         lower = float(np.min(dl)) if status == 0 else math.inf
-        proven = upper - lower <= GAP_TOLERANCE * max(upper, 1.0) or not math.isfinite(beyond)
-        if proven or 2 * len(cost) * (2 ** len(dims)) > MAX_OFFSETS:
+        proven = (math.isfinite(upper) and upper - lower <= GAP_TOLERANCE * max(upper, 1.0)) \
+            or not math.isfinite(beyond)
+        if proven or not grid.prove or 2 * len(cost) * (2 ** len(dims)) > MAX_OFFSETS:
             break
         tau *= 2.0
     if not math.isfinite(upper):
@@ -190,9 +196,9 @@ _GRID = kernels.load("fiberpost.planning._dp", "fp_solve_grid", ctypes.c_int, [
 
 FULL_GRID_NODES = 20_000
 """Grids of up to this many nodes a layer are searched whole (exact over the grid); larger ones coarse to fine."""
-COARSE_NODES = 8_000
+COARSE_NODES = 3_000
 """The coarse grid of a coarse-to-fine search has up to this many nodes a layer."""
-REFINE_ROUNDS = 4
+REFINE_ROUNDS = 3
 
 
 @dataclass(frozen=True)
@@ -225,6 +231,15 @@ def coarse_factor(counts: np.ndarray) -> int:
     while np.prod(np.ceil(counts / c)) > COARSE_NODES:
         c += 1
     return c
+
+
+def refine_factors(factor: int) -> list[int]:
+    """The step multiples of a coarse-to-fine search: the coarse one, then a third of it at a time, down to 1
+    (11 -> 11, 3, 1)."""
+    levels = [factor]
+    while levels[-1] > 1:
+        levels.append(max(1, levels[-1] // 3))
+    return levels
 
 
 def band_origin(graph: LayeredGraph, k: np.ndarray, fine_counts: np.ndarray, fine_steps: np.ndarray,

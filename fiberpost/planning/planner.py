@@ -26,7 +26,7 @@ from .jitter import SmoothCourse, smooth_course
 from .graph import (ADMISSIBLE, CAUSE_NAMES, COLLISION, JOINT_LIMIT, OUT_OF_REACH, SINGULAR, LayeredGraph, NodeFilter,
                     build_graph, graph_memory, singularity_kinds)
 from .gridsearch import (FULL_GRID_NODES, REFINE_ROUNDS, GridSearch, band_origin, build_grid_graph, coarse_factor,
-                         grid_counts)
+                         grid_counts, refine_factors)
 from .layers import choose_layers
 from .refine import refine_profile, spline_profile
 from .smoothing import CoursePath, linear_profile, smooth
@@ -171,9 +171,11 @@ def _plan_dp(cell: Cell, task: Task, options: PlanOptions, node_filter: NodeFilt
 def _search_grid(cell: Cell, task: Task, options: PlanOptions, node_filter: NodeFilter | None,
                  layers: np.ndarray) -> tuple[SearchResult, LayeredGraph, GridSearch]:
     """The search over several redundant axes (:mod:`~fiberpost.planning.gridsearch`): the whole grid where it
-    has up to FULL_GRID_NODES nodes a layer; else the grid at a coarse multiple of the steps first, then the
-    fine grid in a band of 2 c + 1 samples an axis around the coarse optimum, moved to each new optimum until
-    it stays (up to REFINE_ROUNDS). Each graph is searched with the collision check (:func:`_search_clear`)."""
+    has up to FULL_GRID_NODES nodes a layer; else the grid at a coarse multiple c of the steps first, then at
+    finer multiples down to the grid's own steps (:func:`~fiberpost.planning.gridsearch.refine_factors`), each
+    in a band two steps of the level before wide either side of its optimum, moved to each new optimum until
+    it stays (up to REFINE_ROUNDS a level). Each graph is searched with the collision check
+    (:func:`_search_clear`); the band of the last level exactly (a proven optimum over the band)."""
     steps = cell.grid_steps(options.step, options.track_step)
     counts = grid_counts(cell, steps)
     margin = options.singularity_margin
@@ -185,32 +187,34 @@ def _search_grid(cell: Cell, task: Task, options: PlanOptions, node_filter: Node
                                          int(graph.cause.size), time_s=time.perf_counter() - t0,
                                          **_bound(result))
     factor = coarse_factor(counts)
-    coarse = build_grid_graph(cell, task, steps * factor, margin, node_filter)
+    coarse = build_grid_graph(cell, task, steps * factor, margin, node_filter, prove=False)
     result, coarse = _search_clear(cell, coarse, options.collision, layers)
     nodes = int(coarse.cause.size)
     coarse_time = time.perf_counter() - t0
     if result.best is None:
         return result, coarse, GridSearch(tuple(steps), tuple(int(c) for c in counts), "coarse to fine", nodes,
                                           factor, coarse_time_s=coarse_time, time_s=coarse_time, exact=False)
-    band = 2 * factor
-    dims = tuple(int(d) for d in np.minimum(2 * band + 1, counts))
-    origin, graph, rounds = band_origin(coarse, result.best.k, counts, steps, band), coarse, 0
-    fine_result = result
-    for rounds in range(1, REFINE_ROUNDS + 1):
-        graph = build_grid_graph(cell, task, steps, margin, node_filter, origin, dims)
-        nodes += int(graph.cause.size)
-        fine_result, graph = _search_clear(cell, graph, options.collision, layers)
-        if fine_result.best is None:
-            break
-        moved = band_origin(graph, fine_result.best.k, counts, steps, band)
-        if np.array_equal(moved, origin):
-            break
-        origin = moved
-    if fine_result.best is None or (result.best.time_s is not None and fine_result.best.time_s > result.best.time_s):
-        fine_result, graph = result, coarse          # the band cannot do worse than the coarse path it holds
-    return fine_result, graph, GridSearch(tuple(steps), tuple(int(c) for c in counts), "coarse to fine", nodes,
-                                          factor, band, rounds, coarse_time, time.perf_counter() - t0,
-                                          **_bound(fine_result))
+    graph, rounds, band = coarse, 0, 0
+    for f_prev, f in zip(*(lambda lv: (lv, lv[1:]))(refine_factors(factor))):
+        # The band spans two steps of the previous level either side of its path, in this level's steps.
+        band = max(2, math.ceil(2 * f_prev / f))
+        level_counts = grid_counts(cell, steps * f)
+        dims = tuple(int(d) for d in np.minimum(2 * band + 1, level_counts))
+        origin = band_origin(graph, result.best.k, level_counts, steps * f, band)
+        for _ in range(REFINE_ROUNDS):
+            rounds += 1
+            level = build_grid_graph(cell, task, steps * f, margin, node_filter, origin, dims)
+            nodes += int(level.cause.size)
+            found, level = _search_clear(cell, level, options.collision, layers)
+            if found.best is None or found.best.time_s > result.best.time_s:
+                break                        # the band holds the path it was centred on: a bug if ever
+            graph, result = level, found
+            moved = band_origin(graph, result.best.k, level_counts, steps * f, band)
+            if np.array_equal(moved, origin):
+                break
+            origin = moved
+    return result, graph, GridSearch(tuple(steps), tuple(int(c) for c in counts), "coarse to fine", nodes,
+                                     factor, band, rounds, coarse_time, time.perf_counter() - t0, **_bound(result))
 
 
 def _bound(result: SearchResult) -> dict:
@@ -497,6 +501,8 @@ def _plan_course(full_cell: Cell, written: Task, even: SmoothCourse | None, opti
         variants.update({name: value[0] for name, value in candidates.items()})
         # The quick measure does not see the knots a path needs to stay on the course: build the best few.
         ranked = sorted((c[0], name) for name, c in candidates.items() if c[0] is not None)[:_BUILT_CANDIDATES]
+        if "constant_rate" in candidates and all(name != "constant_rate" for _, name in ranked):
+            ranked.append((candidates["constant_rate"][0], "constant_rate"))   # never slower than that baseline
         report(progress, 0.8, "knots of the best candidates")
         built = {name: _build(candidates[name][1]) for _, name in ranked}
         candidates["dp"] = (variants["dp"], raw)
