@@ -23,11 +23,20 @@ from .timing import build_trajectory
 _MAX_FIXED_CANDIDATES = 24
 
 
-def built_time(path: CoursePath) -> float | None:
+def built_time(path: CoursePath, collision: bool = False) -> float | None:
+    """The duration of the path's trajectory; None when it cannot be built or, with ``collision``, when it
+    comes closer than the clearance to anything (a baseline the cell cannot run is no comparison)."""
     try:
-        return build_trajectory(path.cell, path.task, path, path.layers)[0].duration
+        trajectory = build_trajectory(path.cell, path.task, path, path.layers)[0]
     except PlanningError:
         return None
+    if collision:
+        from ..check import check_trajectory
+
+        result = check_trajectory(trajectory, path.cell, path.task, collision=True)
+        if any(v.startswith("collision") for v in result.violations):
+            return None
+    return trajectory.duration
 
 
 def fixed_positioner(graph: LayeredGraph, template: CoursePath) -> float | None:

@@ -475,7 +475,8 @@ def _plan_course(full_cell: Cell, written: Task, even: SmoothCourse | None, opti
     raw = CoursePath(cell, task, best.posture, linear_profile(task.fraction(layers), _redundant(cell, best.q)),
                      best.q[:, :cell.robot_dof], layers, options.singularity_margin)
     # The other core meanwhile: the baselines, and the search from the best constant-rate profile.
-    side = Beside(lambda: _side_search(dp, raw, _redundant(cell, best.q), options.smooth, with_baselines))
+    side = Beside(lambda: _side_search(dp, raw, _redundant(cell, best.q), options.smooth, with_baselines,
+                                              options.collision and cell.multi_axis))
     variants: dict[str, float | None] = {"dp": raw.quick_time()}
     degree = None
     if options.smooth:
@@ -559,12 +560,15 @@ _BUILT_CANDIDATES = 3
 _BASELINE_ORDER = ("fixed_positioner_s", "constant_rate_positioner_s", "constant_tcp_speed_s", "dp_path_retimed_s")
 
 
-def _side_search(dp: DPPlan, raw: CoursePath, q_p: np.ndarray, smooth_on: bool, with_baselines: bool) -> dict:
+def _side_search(dp: DPPlan, raw: CoursePath, q_p: np.ndarray, smooth_on: bool, with_baselines: bool,
+                 collision: bool = False) -> dict:
     """The fixed and constant-rate baselines, and the search started from the best constant-rate profile.
 
     Returns plain numbers only (it may run in a forked child): ``rate`` the best
     linear q_p (intercept, slope) and its quick time, ``rate_refined`` the
-    control values refined from it and their quick time (None when not better).
+    control values refined from it and their quick time (None when not better). With ``collision`` (the
+    cells with several redundant axes; the one-axis cells' figures stay as they were, their constant-rate
+    trajectory unchecked) the constant-rate baseline counts only when its trajectory keeps the clearance.
     """
     rate = baselines.best_constant_rate(raw, q_p) if (smooth_on or with_baselines) else None
     rate_path = None if rate is None else raw.with_profile(baselines.rate_profile(rate))
@@ -572,7 +576,7 @@ def _side_search(dp: DPPlan, raw: CoursePath, q_p: np.ndarray, smooth_on: bool, 
     if with_baselines:
         out["baselines"] = {
             "fixed_positioner_s": baselines.fixed_positioner(dp.graph, raw),
-            "constant_rate_positioner_s": None if rate_path is None else baselines.built_time(rate_path),
+            "constant_rate_positioner_s": None if rate_path is None else baselines.built_time(rate_path, collision),
         }
     if smooth_on and rate_path is not None:
         out["rate"] = (rate, rate_path.quick_time())
