@@ -12,6 +12,7 @@ from typing import Any, Callable, Iterator
 
 import numpy as np
 
+from .drives import DRIVERS, ROTARY_KEYS, Drive, parse_drives
 from .errors import CellError
 from .geometry import frame
 from .mesh import read_stl
@@ -30,12 +31,7 @@ _TABLES: dict[str, set[str]] = {
     "head": {"tows", "tow_width_mm", "cut_to_nip_mm", "add_to_nip_mm", "cut_delay_ms", "add_delay_ms",
              "cut_speed_max_mm_s", "cut_window_mm", "min_tow_mm", "lead_out_mm"},
     "heater": {"output", "at_layup_speed"},
-    "drive": {
-        "node_id", "cycle_ms", "encoder_counts", "gear_ratio", "motor_inertia_kgm2",
-        "load_inertia_kgm2", "max_motor_torque_nm", "max_tcp_deviation_mm", "position_gain", "speed_bandwidth",
-        "speed_integral_time", "viscous_friction", "coulomb_friction", "rpdo_cob_id", "start_trigger",
-        "clock_ppm", "trigger_latency_ms", "running_frame", "ready_frame",
-    },
+    "drive": set(ROTARY_KEYS),      # [drive] or [drive.<axis>]: fiberpost.drives checks them
 }
 _TOP_KEYS = {"name", "description", "limits", "collision", *_TABLES}
 _LIMIT_KEYS = {"min", "max", "velocity", "acceleration"}
@@ -60,9 +56,10 @@ positioner_ready, the drive's readiness, waited for before every synchronized bl
 during it."""
 CANOPEN_ONLY_SIGNALS = ("running",)
 _IK_SOLVERS = ("opw", "planar2r")
-POSITIONER_DRIVES = ("controller", "canopen")
-"""Who drives the positioner ([positioner] drive): the robot controller (E1 in the programs, as an external axis)
-or its own servo drive over CANopen (the programs carry the robot axes only; ``run`` writes the CAN stream)."""
+POSITIONER_DRIVES = DRIVERS
+"""Who drives the positioner ([positioner] drive, its E1 and E2) or the track ([track] drive): the robot
+controller (an external axis in the programs) or the axis's own servo drive over CANopen (the programs leave
+it out; ``run`` writes its CAN stream)."""
 MESH_UNITS = {"mm": 0.001, "m": 1.0}
 """Units an STL file may be written in (``mesh_units``); STL files carry none, so mm unless told."""
 
@@ -242,6 +239,7 @@ class Cell:
     positioner_drive: str = "controller"          # POSITIONER_DRIVES: who drives the positioner
     positioner_axes: tuple[PositionerAxis, ...] = ()   # E1 (, E2): every positioner axis, the first as above
     track: Track | None = None                    # T1: a linear track carrying the robot base ([track])
+    drives: tuple[Drive, ...] = ()                # the servo drives of the redundant axes ([drive], [drive.<axis>])
 
     @property
     def axes(self) -> tuple[str, ...]:
@@ -261,6 +259,15 @@ class Cell:
     def multi_axis(self) -> bool:
         """More than the seed's one redundant axis (a second positioner axis or a track)."""
         return len(self.redundant) > 1
+
+    def drive_of(self, axis: str) -> Drive | None:
+        """The drive table of a redundant axis (E1, E2, T1), None when the cell gives it none."""
+        return next((d for d in self.drives if d.axis == axis), None)
+
+    def driver(self, axis: str) -> str:
+        """Who drives a redundant axis: "canopen" (its own drive, the CAN stream) or "controller"."""
+        drive = self.drive_of(axis)
+        return "canopen" if drive is not None and drive.canopen else "controller"
 
     def linear(self) -> np.ndarray:
         """Per axis, in the cell's order: True for a linear axis (the track: metres), False for a rotary one."""
@@ -406,7 +413,8 @@ def read_cell(path: str | Path, allow_to_fill: bool = False, collect: bool = Fal
         r.known_keys(data, "", _TOP_KEYS)
     for tname, allowed in _TABLES.items():
         with found.step():
-            r.known_keys(r.table(tname, required=False), tname, allowed)
+            if tname != "drive":      # [drive] and [drive.<axis>]: parse_drives checks their keys
+                r.known_keys(r.table(tname, required=False), tname, allowed)
 
     name, description = None, ""
     with found.step():
@@ -486,7 +494,6 @@ def read_cell(path: str | Path, allow_to_fill: bool = False, collect: bool = Fal
          orientation_tolerance=lambda: math.radians(
              r.number(process, "process", "orientation_tolerance_deg", 0.1, positive=True)),
          controller=lambda: _parse_controller(r),
-         drive=lambda: dict(r.table("drive", required=False)),
          positioner_drive=lambda: _positioner_drive(r, pos),
          collision=lambda: _parse_collision(r),
          tool_inertia=lambda: _inertia(r, tool),
@@ -495,10 +502,12 @@ def read_cell(path: str | Path, allow_to_fill: bool = False, collect: bool = Fal
          payload=lambda: r.number(data.get("robot") if isinstance(data.get("robot"), dict) else {}, "robot",
                                   "payload_kg", None, positive=True))
     with found.step():
-        if values.get("positioner_drive") == "canopen" and len(redundant) > 1:
-            raise r.fail("[positioner] drive", f"is \"canopen\" and the cell has {len(redundant)} redundant axes "
-                         f"({', '.join(redundant)}): a cell with several drives them all from the robot controller "
-                         "in this version (drive = \"controller\")")
+        drivers = {a.name: values.get("positioner_drive", "controller") for a in positioner_axes or ()}
+        if track is not None:
+            drivers[track.name] = track.drive
+        values["drives"] = parse_drives(path, data, redundant or ["E1"], drivers)
+        e1 = next((d for d in values["drives"] if d.axis == "E1"), None)
+        values["drive"] = {} if e1 is None else e1.table
     if found.problems:
         raise CellProblems(found.problems)
     return Cell(
@@ -593,17 +602,27 @@ def _parse_track(r: _Reader) -> Track | None:
     origin = r.vector(r.get(table, "track", "origin", [0, 0, 0]), "[track] origin", 3) / 1000.0
     step = r.number(table, "track", "step_mm", TRACK_STEP_MM, positive=True) / 1000.0
     drive = table.get("drive", "controller")
-    if drive != "controller":
-        raise r.fail("[track] drive", f"must be \"controller\" (the track is an external axis of the robot "
-                     f"controller; a track on its own drive is not supported yet), got {drive!r}")
+    if drive not in POSITIONER_DRIVES:
+        raise r.fail("[track] drive", f"must be \"controller\" (T1 an external axis of the robot controller) or "
+                     f"\"canopen\" (its own drive, [drive.T1]), got {drive!r}")
     return Track("T1", direction / norm, origin, step, drive)
 
 
+def _e1_drive_given(r: _Reader) -> bool:
+    """Whether the file gives E1 a drive table: [drive] with its keys, or [drive.E1]."""
+    table = r.data.get("drive")
+    if not isinstance(table, dict):
+        return False
+    per_axis = [k for k, v in table.items() if isinstance(v, dict)]
+    return "E1" in per_axis if per_axis else True
+
+
 def _positioner_drive(r: _Reader, pos: dict[str, Any]) -> str:
-    """``[positioner] drive``: absent, "controller" for a cell without a [drive] table and "canopen" for one with
-    it (what a cell with a [drive] meant before the key); given, "canopen" needs the [drive] table, "controller"
-    may have one (it then serves ``run --can``, the co-simulation and ``can`` only)."""
-    has_drive = isinstance(r.data.get("drive"), dict)
+    """``[positioner] drive`` (its E1 and E2 alike): absent, "controller" for a cell without a drive table for E1
+    and "canopen" for one with it (what a cell with a [drive] meant before the key); given, "canopen" needs the
+    drive table of every positioner axis, "controller" may have them (they then serve ``run --can``, the
+    co-simulation and ``can`` only)."""
+    has_drive = _e1_drive_given(r)
     if "drive" not in pos:
         return "canopen" if has_drive else "controller"
     value = pos["drive"]
@@ -860,7 +879,7 @@ def _drive_kind(r: _Reader) -> str:
     """The cell's [positioner] drive as :func:`_positioner_drive` reads it (without its errors, which it
     reports itself)."""
     pos = r.data.get("positioner") if isinstance(r.data.get("positioner"), dict) else {}
-    return pos.get("drive", "canopen" if isinstance(r.data.get("drive"), dict) else "controller")
+    return pos.get("drive", "canopen" if _e1_drive_given(r) else "controller")
 
 
 def _parse_head(r: _Reader) -> Head | None:

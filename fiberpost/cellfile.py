@@ -40,6 +40,7 @@ _ABOUT = {
     "process": "Lay-up: speed, path tolerance, the lift distance of links.",
     "controller": "The robot controller: vendor (kuka or abb), program name, process output numbers.",
     "drive": "The positioner's CANopen drive (CiA 402) and its co-simulation model.",
+    "drive.axis": "The CANopen drive (CiA 402) of one axis and its co-simulation model ([drive.E1], [drive.T1], ...).",
     "collision": "Collision checking: clearance, floor, the head and roller around the TCP, fixtures.",
     "head": "The placement head's tows: count, width, cutter- and feed-to-nip distances (mm), delays (ms), cutting speed.",
     "heater": "The heater: its analog output and the command at the lay-up speed (it follows the speed over the part).",
@@ -304,6 +305,12 @@ def _compose(robot_path: Path, out: Path, out_dir: Path, urdf_ref: str, robot_na
         if not isinstance(table, dict):
             continue
         table = _rebased(name, table, example_dir, out_dir)
+        if name == "drive" and any(isinstance(v, dict) for v in table.values()):
+            # The drives per axis of the positioner's axes: the track is not carried over, nor its drive.
+            for axis, entry in table.items():
+                if isinstance(entry, dict) and axis.startswith("E"):
+                    lines += _table(f"drive.{axis}", entry, fill=set() if filled else set(entry))
+            continue
         if name == "collision":
             table = {k: v for k, v in table.items() if k != "allowed"}
         lines += _table(name, table, fill=set() if filled else set(table),
@@ -464,7 +471,8 @@ def _limits(urdf: list[dict[str, Any]], example: dict[str, Any], filled: bool) -
 def _table(name: str, table: dict[str, Any], fill: set[str], extra: Any = ()) -> list[str]:
     """A TOML table: simple values and inline tables first (then the lines ``extra``), arrays of tables after;
     ``fill`` keys marked."""
-    lines = [f"# {_ABOUT[name]}"] if name in _ABOUT else []
+    about = _ABOUT.get(name, _ABOUT["drive.axis"] if name.startswith("drive.") else None)
+    lines = [f"# {about}"] if about else []
     lines.append(f"[{name}]")
     later: list[str] = []
     for key, value in table.items():
@@ -531,21 +539,24 @@ def check_cell(spec: str) -> tuple[list[str], list[str], list[str], list[str]]:
     return found, marks, problems, warnings
 
 
-_STREAM_KEYS = ("node_id", "cycle_ms", "encoder_counts", "gear_ratio", "max_tcp_deviation_mm")
+_STREAM_KEYS = ("node_id", "cycle_ms", "encoder_counts", "max_tcp_deviation_mm")
 
 
 def _stream_problems(cell) -> list[str]:
-    """What the CAN stream's settings refuse (resolution, following error window, identifiers), for a cell whose
-    [drive] has the keys the stream needs."""
+    """What the CAN streams' settings refuse (resolution, following error window, identifiers), for every
+    drive whose table has the keys its stream needs (a rotary axis's gear_ratio, a linear one's lead_mm)."""
     from .canbus.stream import settings_for
 
-    if any(cell.drive.get(key) is None for key in _STREAM_KEYS):
-        return []
-    try:
-        settings_for(cell)
-    except FiberpostError as exc:
-        return [str(exc)]
-    return []
+    problems = []
+    for drive in cell.drives:
+        keys = _STREAM_KEYS + (("lead_mm",) if drive.linear else ("gear_ratio",))
+        if any(drive.get(key) is None for key in keys):
+            continue
+        try:
+            settings_for(cell, axis=drive.axis)
+        except FiberpostError as exc:
+            problems.append(str(exc))
+    return problems
 
 
 def _program_problems(cell) -> list[str]:
@@ -620,6 +631,12 @@ def describe(cell) -> tuple[list[str], list[str]]:
     if cell.cam_frame is not None:
         lines.append(f"CAM frame (courses placed by it): {mm(cell.cam_frame[:3, 3])} mm, abc "
                      f"{deg(matrix_to_euler_zyx(cell.cam_frame[:3, :3]))} deg in the workpiece frame")
+    for drive in cell.drives:
+        kind = (f"lead {drive.get('lead_mm')!r} mm, load {drive.get('load_mass_kg')!r} kg" if drive.linear else
+                f"gear {drive.get('gear_ratio')!r}, load {drive.get('load_inertia_kgm2')!r} kg m^2")
+        lines.append(f"drive {drive.where} of {drive.axis}: node {drive.get('node_id')!r}, {kind}; "
+                     + ("the axis is on this drive (its CAN stream)" if drive.canopen else
+                        "the controller drives the axis (the table serves cosim, can and run --can)"))
     problems += _stream_problems(cell)
     try:
         from .collision import scene_for

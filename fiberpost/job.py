@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from .cell import Cell
+from .drives import check_program_drives
 from .errors import FiberpostError
 from .jsonfile import to_json
 from .output import write_folder
@@ -30,33 +31,37 @@ class Job:
     plan: Plan
     target: str | None
     files: dict[str, dict[str, str | bytes]]
-    stream: list | None
+    stream: list | None          # the one stream of a cell whose one drive is E1 (can/positioner.log)
     summary: dict[str, Any] = field(default_factory=dict)
     cosim_report: dict[str, Any] | None = None
     replay: str | None = None
+    streams: dict[str, list] = field(default_factory=dict)   # can/ file name -> frames, one per drive streamed
 
 
 def run_job(cell: Cell, task: Task, options: PlanOptions = PlanOptions(), target: str | None = None,
             post_options: PostOptions = PostOptions(), dt: float = 0.004,
             progress: Progress | None = None, cosim_options: CosimOptions | None = None, can: bool = False) -> Job:
-    """Plan the course; post the program for the cell's controller (or ``target``); co-simulate the
-    positioner when the cell has a [drive] table (with ``cosim_options``: a drive FMU and its mapping; None:
-    fiberpost's axis model); build its CAN stream when the drive drives it (``[positioner] drive =
-    "canopen"``) or ``can`` asks for it; all from the one trajectory (at ``options.speed_scale``: the program
-    and the stream agree by construction). Raises FiberpostError when any check fails, so that nothing is
-    written. ``progress`` sees the job's progress."""
-    if can and not cell.drive:
+    """Plan the course; post the program for the cell's controller (or ``target``); co-simulate every axis
+    with a drive table, one FMU each (with ``cosim_options``: a drive FMU and its mapping; None: fiberpost's
+    axis model); build the CAN stream of every axis on its own drive (``[positioner] drive``, ``[track]
+    drive`` = "canopen"), of every axis with a drive when ``can`` asks for it; all from the one trajectory
+    (at ``options.speed_scale``: the program and the streams agree by construction). Raises FiberpostError
+    when any check fails, so that nothing is written. ``progress`` sees the job's progress."""
+    if can and not cell.drives:
         raise FiberpostError(f"{cell.path}: --can needs the cell's [drive] table (node_id, cycle_ms, encoder_counts, "
                              "gear_ratio, ...) for the stream's settings; nothing written")
+    if target is not None or "vendor" in cell.controller:
+        check_program_drives(cell)
     check_names(cell, target, post_options, tows=task.tows is not None)
     post_options = replace(post_options, speed_scale=options.speed_scale)   # the header says the plan's scale
     if cosim_options is not None and cosim_options.fmu is not None:
         from .cosim.run import check_fmu
 
-        if not cell.drive:
+        if not cell.drives:
             raise FiberpostError(f"{cell.path}: --fmu {cosim_options.fmu} needs the cell's [drive] table (its cycle "
                                  "and tolerance) for the co-simulation; nothing written")
-        check_fmu(cell, cosim_options)         # a wrong FMU or mapping before the planning, not after it
+        for drive in cell.drives:             # a wrong FMU or mapping before the planning, not after it
+            check_fmu(cell, cosim_options, drive.axis)
     t0 = time.perf_counter()
     result = plan(cell, task, options, progress=scaled(progress, 0.0, 0.7))
     timing = dict(result.timing_s, total=time.perf_counter() - t0)
@@ -68,34 +73,28 @@ def run_job(cell: Cell, task: Task, options: PlanOptions = PlanOptions(), target
     if target is not None or "vendor" in cell.controller:
         chosen, programs = post_program(cell, traj, target, post_options, task=task)
         files[chosen] = programs
-    cosim_report = stream = can_record = None
-    if cell.drive:
-        from .cosim.run import CosimOptions, cosim_files, cosimulate
+    cosim_report = stream = can_record = cosim_record = None
+    streams: dict[str, list] = {}
+    if cell.drives:
+        from .cosim.run import CosimOptions, cosimulate_drives, drives_files, drives_report
 
         report(progress, 0.8, "co-simulation")
-        cosim = cosimulate(cell, traj, cosim_options or CosimOptions())
-        if not cosim.ok:
-            raise FiberpostError("co-simulation: " + "; ".join(cosim.report["failures"]) + "; nothing written")
-        files["cosim"] = cosim_files(cell, cosim)
-        cosim_report = cosim.report
-    if cell.drive and (can or cell.positioner_drive == "canopen"):
-        from .canbus.check import check_stream
-        from .canbus.stream import build_stream, settings_for
-
+        cosims = cosimulate_drives(cell, traj, cosim_options or CosimOptions())
+        cosim_report = drives_report(cell, cosims)
+        if not cosim_report["passed"]:
+            raise FiberpostError("co-simulation: " + "; ".join(cosim_report["failures"]) + "; nothing written")
+        files["cosim"] = drives_files(cell, cosims)
+        cosim_record = _per_axis(cell, {axis: {key: r.report[key] for key in _COSIM_KEYS if key in r.report}
+                                        for axis, r in cosims.items()})
+    streamed = [d for d in cell.drives if can or d.canopen]
+    if streamed:
         report(progress, 0.95, "CAN stream")
-        from .canbus.drift import stream_records
-        from .canbus.stream import stream_courses, trigger_waits
-
-        settings = settings_for(cell)
-        records = stream_records(cell, settings, [("the course", traj)], "the CAN stream, nothing written",
-                                 refuse=cell.positioner_drive == "canopen")
-        stream, _ = build_stream(traj, settings)
-        problems = check_stream(stream, settings, traj)
-        if problems:
-            raise FiberpostError("the CAN stream would break the cell's limits, nothing written: " + "; ".join(problems))
-        can_record = {"file": "can/positioner.log", "frames": len(stream), "node_id": settings.node_id,
-                      "cycle_ms": round(settings.cycle * 1000, 6),
-                      "trigger_waits": trigger_waits(stream, stream_courses(traj, settings)), **records}
+        records = {}
+        for drive in streamed:
+            frames, records[drive.axis] = _stream(cell, traj, drive)
+            streams[records[drive.axis]["file"].split("/", 1)[1]] = frames
+        can_record = _per_axis(cell, records)
+        stream = streams.get("positioner.log")
     summary = {
         "cell": cell.name, "task": task.name, "frames": len(task), "placement": placement_record(task),
         "speed_scale": options.speed_scale,
@@ -110,24 +109,59 @@ def run_job(cell: Cell, task: Task, options: PlanOptions = PlanOptions(), target
         "program": None if chosen is None else {"target": chosen, "files": sorted(files[chosen])},
         "baselines": {k: None if v is None else round(v, 6) for k, v in result.baselines.items()},
         "can": can_record,
-        "cosim": None if cosim_report is None else {
-            key: cosim_report[key] for key in ("following_error_deg", "tcp_deviation_mm", "torque", "fmu")},
+        "cosim": cosim_record,
     }
     report(progress, 1.0, f"course {traj.duration:.3f} s")
-    return Job(result, chosen, files, stream, summary, cosim_report, replay)
+    return Job(result, chosen, files, stream, summary, cosim_report, replay, streams)
+
+
+_COSIM_KEYS = ("following_error_deg", "following_error_mm", "tcp_deviation_mm", "torque", "fmu")
+"""What summary.json's ``cosim`` gives of each axis's co-simulation report."""
+
+
+def _per_axis(cell: Cell, records: dict[str, dict]) -> dict:
+    """summary.json's record of the drives: the one record of a cell whose one drive is the positioner's E1,
+    ``{"axes": {axis: record}}`` otherwise."""
+    from .drives import positioner_only
+
+    return records["E1"] if positioner_only(cell.drives) else {"axes": records}
+
+
+def _stream(cell: Cell, traj, drive) -> tuple[list, dict]:
+    """One drive's CAN stream along the trajectory, checked, and summary.json's record of it (its file under
+    can/, frames, node, cycle, trigger waits, drift budget and quick stop slip). The drift budget refuses the
+    stream of an axis on its own drive (``drive.canopen``) and only warns in the record of one the controller
+    drives."""
+    from .canbus.check import check_stream
+    from .canbus.drift import stream_records
+    from .canbus.stream import build_stream, settings_for, stream_courses, trigger_waits
+    from .drives import stream_file
+
+    settings = settings_for(cell, axis=drive.axis)
+    what = "the CAN stream" if len(cell.drives) == 1 else f"the CAN stream of {drive.axis}"
+    records = stream_records(cell, settings, [("the course", traj)], f"{what}, nothing written",
+                             refuse=drive.canopen)
+    frames, _ = build_stream(traj, settings)
+    problems = check_stream(frames, settings, traj)
+    if problems:
+        raise FiberpostError(f"{what} would break the cell's limits, nothing written: " + "; ".join(problems))
+    return frames, {"file": f"can/{stream_file(cell.drives, drive.axis)}", "frames": len(frames),
+                    "node_id": settings.node_id, "cycle_ms": round(settings.cycle * 1000, 6),
+                    "trigger_waits": trigger_waits(frames, stream_courses(traj, settings)), **records}
 
 
 def job_tree(job: Job) -> dict:
-    """The folder a job writes: plan/, the program's folder, cosim/, can/positioner.log, replay.html and
-    summary.json."""
+    """The folder a job writes: plan/, the program's folder, cosim/, can/ (positioner.log, or a stream per
+    drive: E1.log, T1.log), replay.html and summary.json."""
     tree: dict = dict(job.files)
     if job.replay is not None:
         tree["replay.html"] = job.replay
-    if job.stream is not None:
+    streams = job.streams or ({} if job.stream is None else {"positioner.log": job.stream})
+    if streams:
         from .canbus.files import write_stream
 
-        stream = job.stream
-        tree["can"] = {"positioner.log": lambda path: write_stream(path, stream)}
+        tree["can"] = {name: (lambda frames: lambda path: write_stream(path, frames))(frames)
+                       for name, frames in streams.items()}
     tree["summary.json"] = to_json(job.summary, "summary.json")
     return tree
 

@@ -157,27 +157,40 @@ def tows_record(plan: Plan) -> dict[str, Any] | None:
 
 
 def drift_record(cell: Cell, task: Task, trajectory) -> dict[str, Any] | None:
-    """The drift budget of a positioner on its own CANopen drive (:func:`fiberpost.canbus.drift.drift_budget`:
-    the clocks' drift and the trigger latency at the positioner's surface speed against [drive]
-    max_tcp_deviation_mm); None for a positioner the controller drives."""
-    if not cell.drive or getattr(cell, "positioner_drive", "controller") != "canopen":
-        return None
+    """The drift budget of an axis on its own CANopen drive (:func:`fiberpost.canbus.drift.drift_budget`: the
+    clocks' drift and the trigger latency at the axis's speed under the TCP against the drive's
+    max_tcp_deviation_mm); None when the controller drives every axis. A cell whose one drive is the
+    positioner's E1 gets its record; a cell with other drives one per CANopen axis (axis -> record)."""
     from .canbus.drift import drift_budget
 
-    budget = drift_budget(cell, [(task.name, trajectory)])
-    return dict(budget.record(), within=not budget.problems())
+    def one(axis: str) -> dict[str, Any]:
+        budget = drift_budget(cell, [(task.name, trajectory)], axis)
+        return dict(budget.record(), within=not budget.problems())
+
+    return _per_canopen_axis(cell, one)
 
 
 def slip_record(cell: Cell, task: Task, trajectory) -> dict[str, Any] | None:
     """The worst TCP slip between a robot stop and the CANopen drive's quick stop along the trajectory
-    (:func:`fiberpost.canbus.drift.quick_stop_slip`, as summary.json's can record gives it); None for a
-    positioner the controller drives."""
-    if not cell.drive or getattr(cell, "positioner_drive", "controller") != "canopen":
-        return None
+    (:func:`fiberpost.canbus.drift.quick_stop_slip`, as summary.json's can record gives it); None when the
+    controller drives every axis; per CANopen axis as :func:`drift_record`."""
     from .canbus.drift import course_slip
     from .canbus.stream import settings_for
 
-    return course_slip(cell, settings_for(cell), task.name, trajectory)
+    return _per_canopen_axis(cell, lambda axis: course_slip(cell, settings_for(cell, axis=axis), task.name,
+                                                            trajectory))
+
+
+def _per_canopen_axis(cell: Cell, record) -> dict[str, Any] | None:
+    from .drives import positioner_only
+
+    drives = getattr(cell, "drives", ())
+    canopen = [d.axis for d in drives if d.canopen]
+    if not canopen:
+        return None
+    if positioner_only(drives):
+        return record("E1")
+    return {axis: record(axis) for axis in canopen}
 
 
 def heater_record(cell: Cell, trajectory) -> dict[str, Any] | None:

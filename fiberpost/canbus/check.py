@@ -11,6 +11,24 @@ from .stream import NAMES, Frame, StreamSettings, configuration, setpoints
 _MAX_LISTED = 5
 
 
+def stream_axis(cell, frames: list[Frame], source: object = "the stream") -> str:
+    """The axis whose drive a stream addresses: the drive whose node id its first frame (NMT pre-operational
+    for node n) names; FiberpostError when none of the cell's drives has that node id."""
+    from ..drives import node_number
+    from ..errors import FiberpostError
+
+    first = frames[0] if frames else None
+    if first is None or first.can_id != co.NMT or len(first.data) != 2:
+        raise FiberpostError(f"{source}: the stream does not start with an NMT frame naming its node; give --axis "
+                             f"({', '.join(d.axis for d in cell.drives)})")
+    node = first.data[1]
+    for drive in cell.drives:
+        if node_number(drive.get("node_id")) == node:
+            return drive.axis
+    raise FiberpostError(f"{source}: the stream addresses node {node}, the node of none of the cell's drives ("
+                         + ", ".join(f"{d.axis} {d.get('node_id')!r}" for d in cell.drives) + "); give --axis")
+
+
 def check_stream(frames: list[Frame], settings: StreamSettings, traj: Trajectory | None = None) -> list[str]:
     """Every problem found (empty when the stream is right); cycles are numbered from the first SYNC."""
     problems: list[str] = []

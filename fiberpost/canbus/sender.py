@@ -36,7 +36,6 @@ stopped it and where (cycle, time into the course, last set point of E1).
 
 from __future__ import annotations
 
-import math
 import re
 import signal
 import struct
@@ -297,7 +296,7 @@ class _Link:
         self.course, self.watch_from = j, None
         self.phase = "waiting for the start trigger" if j == 0 else f"waiting for the trigger of course {j + 1}"
         which = "the start trigger" if j == 0 else f"the trigger of course {j + 1} of {len(self.courses)}"
-        report(f"node {self.s.node_id} operation enabled at {self._degrees(self.target):.4f} deg of E1; waiting "
+        report(f"node {self.s.node_id} operation enabled at {self.s.position_text(self.target)}; waiting "
                f"for {which} {self.trigger} (up to {timeout:g} s)")
         self._hold(co.ENABLE_OPERATION, lambda: self.triggers > self.used, timeout,
                    lambda: f"no {'start ' if j == 0 else ''}trigger {self.trigger} on the bus within {timeout:g} s"
@@ -306,9 +305,6 @@ class _Link:
         self.phase = "course"
         if self.running is not None:
             self.watch_from, self.running_off = time.perf_counter(), False
-
-    def _degrees(self, increments: int) -> float:
-        return math.degrees(increments / self.s.increments_per_rad)
 
     def _state(self) -> int | None:
         return None if self.statusword is None else self.statusword & co.STATUS_MASK
@@ -449,13 +445,13 @@ class _Link:
             which = "" if len(self.courses) == 1 else f"in course {self.course + 1} of {len(self.courses)}, "
             where = (f"stopped {which}after cycle {k} of {self.course_cycles} from the start trigger, "
                      f"{(k - first) * self.s.cycle:.3f} s into the course, last set point "
-                     f"{self._degrees(self.target):.4f} deg of E1")
+                     f"{self.s.position_text(self.target)}")
         elif self.course > 0:
             where = (f"stopped while {self.phase}, after course {self.course} (set point "
-                     f"{self._degrees(self.target):.4f} deg of E1)")
+                     f"{self.s.position_text(self.target)})")
         else:
-            where = (f"stopped while {self.phase}, before the course (set point {self._degrees(self.target):.4f} deg "
-                     "of E1, the start)")
+            where = (f"stopped while {self.phase}, before the course (set point {self.s.position_text(self.target)}, "
+                     "the start)")
         return f"{cause}; {where}; {self._quick_stop()}"
 
     def _quick_stop(self) -> str:

@@ -1,4 +1,4 @@
-"""The CSP command stream for the positioner drive, generated from a trajectory.
+"""The CSP command stream for one axis's drive (the positioner's E1, or another axis's), from a trajectory.
 
 Sequence (node n): NMT pre-operational; expedited SDO downloads configuring
 RPDO1 (COB-ID 0x200 + n, synchronous; mapping 0x6040 controlword U16 then
@@ -11,7 +11,8 @@ for a number of cycles at the start position); then every cycle a SYNC
 set point held for a settling time; controlword 0x07 then 0x06.
 
 Units: positions in encoder increments of the motor (counts per motor
-revolution x gear ratio per positioner revolution), velocities in
+revolution x gear ratio per positioner revolution; a linear axis: counts per
+motor revolution / lead per revolution, per metre), velocities in
 increments/s, accelerations in increments/s^2.
 """
 
@@ -25,6 +26,7 @@ import numpy as np
 
 from .. import memory
 from ..cell import Cell
+from ..drives import Drive, drive_for
 from ..errors import FiberpostError
 from ..trajectory import Trajectory
 from . import cia402 as co
@@ -47,17 +49,29 @@ class Frame:
 
 @dataclass(frozen=True)
 class StreamSettings:
-    """What the stream needs to know of the drive; ``rpdo_cob_id`` None means the default 0x200 + node."""
+    """What the stream needs to know of the drive; ``rpdo_cob_id`` None means the default 0x200 + node;
+    ``axis`` the axis it drives, the trajectory's column ``column``; ``increments_per_rad`` per metre for a
+    linear axis."""
 
     node_id: int
     cycle: float               # s
-    increments_per_rad: float
+    increments_per_rad: float  # per radian; per metre for a linear axis
     min_position: int          # increments, software limits
     max_position: int
     max_velocity: int          # increments/s
     max_acceleration: int      # increments/s^2
     following_window: int      # increments
     rpdo_cob_id: int | None = None
+    axis: str = "E1"
+    column: int = -1
+    linear: bool = False
+
+    def position_text(self, increments: int) -> str:
+        """A set point in the axis's unit, for messages: "12.3456 deg of E1", "1234.5678 mm of T1"."""
+        value = increments / self.increments_per_rad
+        if self.linear:
+            return f"{value * 1000:.4f} mm of {self.axis}"
+        return f"{math.degrees(value):.4f} deg of {self.axis}"
 
     @property
     def rpdo_id(self) -> int:
@@ -68,13 +82,17 @@ class StreamSettings:
         return co.SDO_RX + self.node_id
 
 
-def settings_for(cell: Cell, node_id: int | None = None, cycle_ms: float | None = None) -> StreamSettings:
-    """Stream settings from the cell's [drive] table (overrides for node id and cycle) and E1's limits."""
-    drive = cell.drive
+def settings_for(cell: Cell, node_id: int | None = None, cycle_ms: float | None = None,
+                 axis: str | None = None) -> StreamSettings:
+    """Stream settings from ``axis``'s drive table (None: the positioner's E1, or the cell's one drive:
+    :func:`fiberpost.drives.drive_for`), overrides for node id and cycle, and that axis's limits."""
+    the_drive = drive_for(cell, axis)
+    drive, where, name = the_drive.table, the_drive.where, the_drive.axis
+    column = cell.axes.index(name) if name in cell.axes else -1
 
     def source(key: str, given) -> str:
         """Where a setting came from: the option that overrode it, or the cell's key."""
-        return f"--{key.replace('_', '-')}" if given is not None else f"{cell.path}: [drive] {key}"
+        return f"--{key.replace('_', '-')}" if given is not None else f"{cell.path}: {where} {key}"
 
     def number(key: str, given=None) -> float:
         value = drive.get(key) if given is None else given
@@ -91,46 +109,52 @@ def settings_for(cell: Cell, node_id: int | None = None, cycle_ms: float | None 
     if not 1 <= cycle <= 255 or cycle != int(cycle):
         raise FiberpostError(f"{source('cycle_ms', cycle_ms)} = {cycle:g} ms: the interpolation period (0x60C2) "
                              "takes whole ms, 1..255")
-    per_rad = number("encoder_counts") * number("gear_ratio") / (2 * math.pi)
-    e1 = cell.limits[-1]
+    if the_drive.linear:
+        per_rad = number("encoder_counts") / (number("lead_mm") / 1000.0)
+    else:
+        per_rad = number("encoder_counts") * number("gear_ratio") / (2 * math.pi)
+    e1 = cell.limits[column]
     lo, hi = math.ceil(e1.min * per_rad), math.floor(e1.max * per_rad)
     if max(abs(lo), abs(hi)) >= 2**31:
-        raise FiberpostError(f"{cell.path}: [drive]: E1's range is {max(abs(lo), abs(hi))} increments, beyond "
+        raise FiberpostError(f"{cell.path}: {where}: {name}'s range is {max(abs(lo), abs(hi))} increments, beyond "
                              "INTEGER32 (0x607A, 0x607D)")
-    radius = cell.part.radius if cell.part is not None else 0.25
+    # The TCP moves by a rotary axis's error times the part's radius, by a linear axis's error itself.
+    radius = 1.0 if the_drive.linear else cell.part.radius if cell.part is not None else 0.25
     window = number("max_tcp_deviation_mm") / 1000.0 / radius * per_rad
     cob = drive.get("rpdo_cob_id")
     # The PDO range of CiA 301's predefined connection set: NMT (0x000), SYNC (0x080), EMCY and the SDOs
     # (0x580.., 0x600..) lie outside it.
     if cob is not None and (isinstance(cob, bool) or not isinstance(cob, int) or not 0x181 <= cob <= 0x57F):
-        raise FiberpostError(f"{cell.path}: [drive] rpdo_cob_id {cob!r} is not a free 11-bit PDO identifier "
+        raise FiberpostError(f"{cell.path}: {where} rpdo_cob_id {cob!r} is not a free 11-bit PDO identifier "
                              "(0x181..0x57F)")
     if cob is not None and cob in node_identifiers(node) and cob != co.RPDO1 + node:
-        raise FiberpostError(f"{cell.path}: [drive] rpdo_cob_id 0x{cob:03X} is {node_identifiers(node)[cob]} "
+        raise FiberpostError(f"{cell.path}: {where} rpdo_cob_id 0x{cob:03X} is {node_identifiers(node)[cob]} "
                              f"(node {node}); RPDO1 needs an identifier of its own")
     velocity, acceleration = int(math.floor(e1.velocity * per_rad)), int(math.floor(e1.acceleration * per_rad))
     following = max(1, int(round(window)))
-    for value, what in ((velocity, "E1's velocity limit is {} increments/s, beyond UNSIGNED32 (0x607F)"),
-                        (acceleration, "E1's acceleration limit is {} increments/s^2, beyond UNSIGNED32 "
-                                       "(0x60C5, 0x60C6)"),
+    for value, what in ((velocity, name + "'s velocity limit is {} increments/s, beyond UNSIGNED32 (0x607F)"),
+                        (acceleration, name + "'s acceleration limit is {} increments/s^2, beyond UNSIGNED32 "
+                                              "(0x60C5, 0x60C6)"),
                         (following, "the following error window is {} increments, beyond UNSIGNED32 (0x6065)")):
         if value >= 2**32:
-            raise FiberpostError(f"{cell.path}: [drive]: " + what.format(value))
-    settings = StreamSettings(node, cycle / 1000.0, per_rad, lo, hi, velocity, acceleration, following, cob)
+            raise FiberpostError(f"{cell.path}: {where}: " + what.format(value))
+    settings = StreamSettings(node, cycle / 1000.0, per_rad, lo, hi, velocity, acceleration, following, cob,
+                              name, column, the_drive.linear)
     _check_resolution(cell, settings, radius, number("max_tcp_deviation_mm") / 1000.0, source)
     cell_frames(cell, settings)
     return settings
 
 
 def cell_frames(cell: Cell, settings: StreamSettings) -> dict:
-    """[drive] start_trigger, running_frame and ready_frame as frames (None where not given), each checked: an
-    identifier none of the stream's or the drive's, and no two the same."""
+    """The drive's start_trigger, running_frame and ready_frame as frames (None where not given), each
+    checked: an identifier none of the stream's or the drive's, and no two the same."""
     from .sender import check_frames, parse_trigger
 
+    drive: Drive = cell.drive_of(settings.axis) or Drive(settings.axis)
     found = {}
     for key in ("start_trigger", "running_frame", "ready_frame"):
-        text = cell.drive.get(key)
-        where = f"{cell.path}: [drive] {key}"
+        text = drive.get(key)
+        where = f"{cell.path}: {drive.where} {key}"
         found[key] = None if text is None else parse_trigger(text, where)
         if found[key] is not None:
             check_trigger_id(found[key].can_id, settings, f"{where} {text!r}")
@@ -149,10 +173,15 @@ def _check_resolution(cell: Cell, s: StreamSettings, radius: float, tolerance: f
     rounding allowed). FiberpostError with the figures otherwise."""
     step = radius / s.increments_per_rad                     # m at the TCP per increment
     problems = []
-    if step > RESOLUTION_SHARE * cell.path_tolerance:
+    if step > RESOLUTION_SHARE * cell.path_tolerance and s.linear:
+        problems.append(
+            f"encoder_counts / lead_mm = {s.increments_per_rad / 1000:.6g} increments per mm of {s.axis}: one "
+            f"increment is {step * 1000:.4g} mm, more than {RESOLUTION_SHARE:g} x [process] path_tolerance_mm = "
+            f"{RESOLUTION_SHARE * cell.path_tolerance * 1000:g} mm")
+    elif step > RESOLUTION_SHARE * cell.path_tolerance:
         problems.append(
             f"encoder_counts x gear_ratio = {s.increments_per_rad * 2 * math.pi:.6g} increments per positioner "
-            f"revolution: one increment is {math.degrees(1 / s.increments_per_rad):.6g} deg of E1, "
+            f"revolution: one increment is {math.degrees(1 / s.increments_per_rad):.6g} deg of {s.axis}, "
             f"{step * 1000:.4g} mm at the part's largest radius {radius * 1000:g} mm, more than "
             f"{RESOLUTION_SHARE:g} x [process] path_tolerance_mm = "
             f"{RESOLUTION_SHARE * cell.path_tolerance * 1000:g} mm")
@@ -223,9 +252,9 @@ def _cycle_times(traj: Trajectory, settings: StreamSettings) -> tuple[np.ndarray
 
 def setpoints(traj: Trajectory, settings: StreamSettings) -> tuple[np.ndarray, np.ndarray]:
     """Cycle times over the course and the settling time (on the trajectory's clock, restarting at each
-    course's start: :func:`stream_courses`), and E1 there in increments."""
+    course's start: :func:`stream_courses`), and the drive's axis there in increments."""
     t, _ = _cycle_times(traj, settings)
-    e1 = traj.spline()(np.minimum(t, traj.t[-1]))[:, -1]
+    e1 = traj.spline()(np.minimum(t, traj.t[-1]))[:, settings.column]
     return t, np.round(e1 * settings.increments_per_rad).astype(np.int64)
 
 

@@ -1,4 +1,4 @@
-"""``fiberpost can`` and ``fiberpost can-check``: the positioner's CANopen stream, written, sent or read back."""
+"""``fiberpost can`` and ``fiberpost can-check``: a drive's CANopen stream, written, sent or read back."""
 
 from __future__ import annotations
 
@@ -25,6 +25,8 @@ from .common import _Command, _OutPath, _budgeted, _checked, _consumer, _inputs,
                    "robot's sync output on the bus; default the cell's [drive] start_trigger.")
 @click.option("--trigger-timeout", type=float, default=None, metavar="S",
               help="With --send: seconds to wait for the trigger, the drive enabled at the start; default 60.")
+@click.option("--axis", default=None, metavar="AXIS",
+              help="The axis whose drive the stream drives (E1, E2, T1); default the cell's one drive.")
 @click.option("--node-id", type=int, default=None, help="CANopen node id; default the cell's [drive] node_id.")
 @click.option("--cycle-ms", type=float, default=None, help="SYNC cycle in ms; default the cell's [drive] cycle_ms.")
 @click.option("--start-time", default=None, metavar="TIME",
@@ -33,9 +35,9 @@ from .common import _Command, _OutPath, _budgeted, _checked, _consumer, _inputs,
 @_consumer
 @_budgeted
 def can(trajectory: Path, cell_spec: str, out: Path | None, send: str | None, trigger: str | None,
-        trigger_timeout: float | None, node_id: int | None, cycle_ms: float | None, start_time: str | None,
-        task_spec: str | None, link: bool) -> None:
-    """Write (or --send) the CANopen stream that drives the positioner (E1) along TRAJECTORY.
+        trigger_timeout: float | None, axis: str | None, node_id: int | None, cycle_ms: float | None,
+        start_time: str | None, task_spec: str | None, link: bool) -> None:
+    """Write (or --send) the CANopen stream that drives the positioner (E1), or --axis, along TRAJECTORY.
 
     The trajectory is checked as `fiberpost check` checks it first; the stream
     is checked against the cell before it is written or sent, and a written
@@ -62,7 +64,7 @@ def can(trajectory: Path, cell_spec: str, out: Path | None, send: str | None, tr
         raise Error(f"--trigger-timeout {trigger_timeout:g}: must be a positive number of seconds")
     start_trigger = None if trigger is None else parse_trigger(trigger)
     the_cell, traj, _ = _checked(trajectory, cell_spec, task_spec, link, "no stream written or sent")
-    settings = settings_for(the_cell, node_id, cycle_ms)
+    settings = settings_for(the_cell, node_id, cycle_ms, axis)
     interlocks = cell_frames(the_cell, settings)
     if start_trigger is not None:
         check_trigger_id(start_trigger.can_id, settings, f"--trigger {trigger}")
@@ -71,7 +73,7 @@ def can(trajectory: Path, cell_spec: str, out: Path | None, send: str | None, tr
         check_frames(settings, start_trigger, interlocks["running_frame"], interlocks["ready_frame"])
     warned: list[str] = []
     records = stream_records(the_cell, settings, [("the course", traj)], "the stream, nothing written or sent",
-                             refuse=send is not None or the_cell.positioner_drive == "canopen",
+                             refuse=send is not None or the_cell.driver(settings.axis) == "canopen",
                              warn=warned.append)
     frames, _ = build_stream(traj, settings)
     problems = check_stream(frames, settings, traj)
@@ -92,7 +94,7 @@ def can(trajectory: Path, cell_spec: str, out: Path | None, send: str | None, tr
                                report=click.echo, courses=stream_courses(traj, settings),
                                running=interlocks["running_frame"], ready=interlocks["ready_frame"])
         click.echo(f"sent {result.cycles} cycles after the trigger; node {settings.node_id} ends at "
-                   f"{math.degrees(result.position / settings.increments_per_rad):.4f} deg of E1, statusword "
+                   f"{settings.position_text(result.position)}, statusword "
                    f"0x{result.statusword:04X}")
         return
     from ..canbus.files import check_suffix
@@ -119,13 +121,17 @@ def can(trajectory: Path, cell_spec: str, out: Path | None, send: str | None, tr
 @click.option("--cell", "cell_spec", required=True, help="Cell file or bundled cell name.")
 @click.option("--trajectory", "traj_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Also compare the set points with this trajectory (within one increment).")
+@click.option("--axis", default=None, metavar="AXIS",
+              help="The axis whose drive the stream drives (E1, E2, T1); default the cell's one drive, or, with "
+                   "several, the drive whose node id the stream addresses.")
 @click.option("--node-id", type=int, default=None, help="CANopen node id; default the cell's [drive] node_id.")
 @click.option("--cycle-ms", type=float, default=None, help="SYNC cycle in ms; default the cell's [drive] cycle_ms.")
 @_budgeted
-def can_check(file: Path, cell_spec: str, traj_path: Path | None, node_id: int | None,
+def can_check(file: Path, cell_spec: str, traj_path: Path | None, axis: str | None, node_id: int | None,
               cycle_ms: float | None) -> None:
-    """Read a CAN stream back with python-can and check it against the cell; exit 1 listing every problem."""
-    from ..canbus.check import check_stream
+    """Read a CAN stream back with python-can and check it against the cell (the limits of the axis its drive
+    moves); exit 1 listing every problem."""
+    from ..canbus.check import check_stream, stream_axis
     from ..canbus.files import read_stream
     from ..canbus.stream import settings_for
     from ..cellload import load_cell
@@ -133,11 +139,14 @@ def can_check(file: Path, cell_spec: str, traj_path: Path | None, node_id: int |
     from ..trajectory import read_trajectory_csv
 
     the_cell = load_cell(resolve_cell(cell_spec))
-    settings = settings_for(the_cell, node_id, cycle_ms)
-    traj = None if traj_path is None else read_trajectory_csv(traj_path, the_cell.axes)
     frames = read_stream(file)
+    if axis is None and len(the_cell.drives) > 1:
+        axis = stream_axis(the_cell, frames, file)
+    settings = settings_for(the_cell, node_id, cycle_ms, axis)
+    traj = None if traj_path is None else read_trajectory_csv(traj_path, the_cell.axes)
     problems = check_stream(frames, settings, traj)
-    click.echo(f"{file}: {len(frames)} frames, node {settings.node_id}, {settings.cycle * 1000:g} ms cycle")
+    which = "" if len(the_cell.drives) <= 1 else f" ({settings.axis})"
+    click.echo(f"{file}: {len(frames)} frames, node {settings.node_id}{which}, {settings.cycle * 1000:g} ms cycle")
     if problems:
         for line in problems:
             click.echo(f"problem: {line}", err=True)

@@ -54,7 +54,8 @@ def ply(cell: str, ply_path: str, out: Path, jobs: int | None, scheduler: str | 
     from ..placement import course_placement, prepare_course
     from ..planning.planner import PlanOptions
     from ..ply import plan_ply, ply_files, read_ply, write_ply
-    from ..ply.job import ply_stream_record
+    from ..drives import check_program_drives
+    from ..ply.job import ply_drives, ply_stream_record
     from ..post import PostOptions, check_names, post_ply
     from ..resources import resolve_cell
 
@@ -63,6 +64,9 @@ def ply(cell: str, ply_path: str, out: Path, jobs: int | None, scheduler: str | 
     the_cell = _with_clearance(load_cell(resolve_cell(cell)), clearance)
     if can and not the_cell.drive:
         raise click.BadParameter(f"{the_cell.path} has no [drive] table for the stream's settings", param_hint="--can")
+    ply_drives(the_cell, can)
+    if target is not None or "vendor" in the_cell.controller:
+        check_program_drives(the_cell)
     check_names(the_cell, target, PostOptions(name))
     inputs = _inputs(the_cell, ply_path)
     refuse_output(out, inputs, force)

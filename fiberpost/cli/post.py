@@ -33,10 +33,12 @@ def post(trajectory: Path, cell_spec: str, target: str | None, out: Path, name: 
     every printed value, segment time and implied velocity is checked before anything is written. Files of
     the same program that an earlier, larger one left in OUT are removed.
     """
+    from ..drives import check_program_drives
     from ..output import write_beside
     from ..post import PostOptions, post_program, program_files
 
     the_cell, traj, the_task = _checked(trajectory, cell_spec, task_spec, link, "no program written")
+    check_program_drives(the_cell)
     chosen, files = post_program(the_cell, traj, target, PostOptions(name, templates, inline_points, max_lines),
                                  task=the_task)
     read = [] if templates is None or not templates.is_dir() else sorted(templates.rglob("*"))

@@ -37,12 +37,12 @@ def run(cell: str, task: str | None, out: Path, target: str | None, name: str | 
         templates: Path | None, max_lines: int | None, step: float | None, track_step: float | None, fmu_path: Path | None, input_name: str, output_name: str,
         torque_name: str | None, can: bool, clearance: float | None, place: str | None, normals: str | None,
         speed_scale: float, quiet: bool, force: bool) -> None:
-    """Plan CELL along TASK, write the robot program, co-simulate the positioner and write its CAN stream.
+    """Plan CELL along TASK, write the robot program, co-simulate the drives and write their CAN streams.
 
     Writes OUT/plan/ (everything `plan` writes), OUT/krl/ or OUT/rapid/, OUT/cosim/ (a cell
-    with a [drive]), OUT/can/positioner.log (a positioner on its own CANopen drive, or
-    --can) and OUT/summary.json; everything is computed and checked before anything is
-    written.
+    with a drive table: one FMU per axis with one), OUT/can/positioner.log (a positioner on
+    its own CANopen drive, or --can; a cell with drives per axis: OUT/can/E1.log, T1.log, ...)
+    and OUT/summary.json; everything is computed and checked before anything is written.
     """
     from ..job import run_job, write_job
     from ..output import refuse_output
@@ -78,20 +78,22 @@ def run(cell: str, task: str | None, out: Path, target: str | None, name: str | 
 
         click.echo(tows_line(s["tows"]))
     if job.cosim_report is not None:
-        from ..cosim.run import messages_text, torque_text
+        from ..cosim.run import following_text, messages_text, torque_text
 
-        c = job.cosim_report
-        click.echo(f"positioner co-simulation passed ({c['fmu']}): following error max "
-                   f"{c['following_error_deg']['max']:.5f} deg, TCP deviation max {c['tcp_deviation_mm']['max']:.4f} mm "
-                   f"(limit {c['tcp_deviation_mm']['limit']:g}); {torque_text(c)}"
-                   f"{messages_text(c, out / 'cosim' / 'report.json')}")
+        reports = job.cosim_report.get("axes", {"positioner": job.cosim_report})
+        for what, c in reports.items():
+            click.echo(f"{what} co-simulation passed ({c['fmu']}): {following_text(c)}, TCP deviation max "
+                       f"{c['tcp_deviation_mm']['max']:.4f} mm (limit {c['tcp_deviation_mm']['limit']:g}); "
+                       f"{torque_text(c)}{messages_text(c, out / 'cosim' / 'report.json')}")
     if s["can"] is not None:
-        budget = s["can"].get("drift_budget")
-        click.echo(f"CAN stream for the positioner drive (node {s['can']['node_id']}): {s['can']['frames']} frames, "
-                   "checked" + ("" if budget is None else
-                                f"; drift budget {budget['total_mm']:.4f} mm of {budget['limit_mm']:g} mm "
-                                f"({budget['clock_ppm']:g} ppm, {budget['trigger_latency_ms']:g} ms trigger latency"
-                                f"{'' if budget['within'] else ', beyond it: see the warning'})"))
+        for what, record in s["can"].get("axes", {"positioner": s["can"]}).items():
+            budget = record.get("drift_budget")
+            click.echo(f"CAN stream for the {what} drive (node {record['node_id']}): {record['frames']} frames, "
+                       "checked" + ("" if budget is None else
+                                    f"; drift budget {budget['total_mm']:.4f} mm of {budget['limit_mm']:g} mm "
+                                    f"({budget['clock_ppm']:g} ppm, {budget['trigger_latency_ms']:g} ms trigger "
+                                    f"latency{'' if budget['within'] else ', beyond it: see the warning'})")
+                       + ("" if "axes" not in s["can"] else f": {out / record['file']}"))
     if job.target is None:
         click.echo("no robot program: the cell has no [controller] vendor (give --target krl or rapid)")
     else:

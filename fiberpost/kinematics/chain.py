@@ -88,3 +88,33 @@ def task_frame_in_workpiece(cell: Cell, flange: np.ndarray, q_x: np.ndarray) -> 
     """
     world = robot_base_in_world(cell, q_x) @ flange @ cell.tcp @ cell.task_alignment      # eq. (3)
     return invert(workpiece_in_world(cell, q_x)) @ world
+
+
+def positioner_axis_line(cell: Cell, q_x: np.ndarray, axis: str = "E1") -> tuple[np.ndarray, np.ndarray]:
+    """The line a positioner axis (E1, E2) turns about, in the world: a point on it and its unit direction,
+    (3,) each for E1 (fixed) and (..., 3) for a later axis (carried by the axes before it):
+    0T_PB offset_1 R(q_E1) ... offset_k, its axis letter's column."""
+    k = [a.name for a in cell.positioner_axes].index(axis)
+    frame = cell.positioner_base
+    if k:
+        frame = frame @ positioner_pose_upto(cell, q_x, k)
+    offset = cell.positioner_axes[k].offset
+    column = "xyz".index(cell.positioner_axes[k].axis)
+    rot = frame[..., :3, :3]
+    rot = rot if np.array_equal(offset[:3, :3], np.eye(3)) else rot @ offset[:3, :3]
+    if k == 0:
+        origin = frame[:3, 3] + frame[:3, :3] @ offset[:3, 3]
+    else:
+        origin = frame[..., :3, 3] + np.einsum("...ij,j->...i", frame[..., :3, :3], offset[:3, 3])
+    return origin, rot[..., :, column]
+
+
+def positioner_pose_upto(cell: Cell, q_x: np.ndarray, k: int) -> np.ndarray:
+    """offset_1 R(q_E1) ... offset_k R(q_Ek): positioner base -> the turning frame of its k-th axis (k >= 1),
+    (..., 4, 4)."""
+    values = _positioner_values(cell, q_x)
+    pose = None
+    for axis, value in zip(cell.positioner_axes[:k], values[:k]):
+        step = axis.offset @ transform(_AXIS_ROTATIONS[axis.axis](value), np.zeros(3))
+        pose = step if pose is None else pose @ step
+    return pose

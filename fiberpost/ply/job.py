@@ -265,6 +265,17 @@ def _plan_links(cell: Cell, courses: list[CourseResult], which: list[int], scene
     return found
 
 
+def ply_drives(cell: Cell, can: bool = False) -> None:
+    """A ply streams the positioner's E1 drive only (can/ply.log): FiberpostError, before anything is planned,
+    for a cell with a stream to write for another axis (on its own drive, or any drive with ``can``)."""
+    others = [d.axis for d in cell.drives if d.axis != "E1" and (can or d.canopen)]
+    if others:
+        raise FiberpostError(f"{cell.path}: a ply writes the CAN stream of the positioner's E1 drive only "
+                             f"(can/ply.log), not yet of {', '.join(others)} (drive tables "
+                             f"{', '.join(cell.drive_of(a).where for a in others)}); plan its courses one by one "
+                             "with `fiberpost run`, which writes a stream per drive")
+
+
 def ply_stream(cell: Cell, result: PlyPlan, warn=None):
     """The ply's CAN stream (CiA 402 CSP) over the whole timeline, checked; None without a [drive] table.
 
@@ -285,7 +296,7 @@ def ply_stream_record(cell: Cell, result: PlyPlan, warn=None) -> tuple[list | No
     from ..canbus.drift import stream_records
     from ..canbus.stream import build_stream, settings_for, stream_courses, trigger_waits
 
-    settings = settings_for(cell)
+    settings = settings_for(cell, axis="E1")
     named = [(f"course {c.index + 1} ({c.name})", c.trajectory) for c in result.courses]
     records = stream_records(cell, settings, named, "the ply's CAN stream, nothing written",
                              refuse=cell.positioner_drive == "canopen", warn=warn)
