@@ -72,6 +72,7 @@ _LAZY: dict[str, tuple[str, str]] = {
     "CosimOptions": (".cosim.run", "CosimOptions"),
     "CosimResult": (".cosim.run", "CosimResult"),
     "cosimulate": (".cosim.run", "cosimulate"),
+    "cosimulate_drives": (".cosim.run", "cosimulate_drives"),
     "StreamSettings": (".canbus.stream", "StreamSettings"),
     "settings_for": (".canbus.stream", "settings_for"),
     "build_stream": (".canbus.stream", "build_stream"),
@@ -167,7 +168,7 @@ if TYPE_CHECKING:  # for type checkers and editors; at run time the names load o
     from .canbus.stream import StreamSettings, build_stream, settings_for
     from .cell import Cell
     from .check import CheckResult, check_link, check_trajectory
-    from .cosim.run import CosimOptions, CosimResult, cosimulate
+    from .cosim.run import CosimOptions, CosimResult, cosimulate, cosimulate_drives
     from .job import Job, run_job, write_job
     from .memory import MemoryBudgetError
     from .coursefile import describe_course_file, write_task_csv

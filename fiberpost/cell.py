@@ -239,7 +239,7 @@ class Cell:
     positioner_drive: str = "controller"          # POSITIONER_DRIVES: who drives the positioner
     positioner_axes: tuple[PositionerAxis, ...] = ()   # E1 (, E2): every positioner axis, the first as above
     track: Track | None = None                    # T1: a linear track carrying the robot base ([track])
-    drives: tuple[Drive, ...] = ()                # the servo drives of the redundant axes ([drive], [drive.<axis>])
+    axis_drives: tuple[Drive, ...] = ()           # the drives as parsed; ``drives`` gives them (E1's from ``drive``)
 
     @property
     def axes(self) -> tuple[str, ...]:
@@ -260,14 +260,28 @@ class Cell:
         """More than the seed's one redundant axis (a second positioner axis or a track)."""
         return len(self.redundant) > 1
 
+    @property
+    def drives(self) -> tuple[Drive, ...]:
+        """The servo drives of the redundant axes in the cell's order ([drive] or [drive.E1], [drive.E2],
+        [drive.T1]); E1's table is ``drive`` (the seed's [drive], which every E1 consumer reads)."""
+        e1 = next((d for d in self.axis_drives if d.axis == "E1"), None)
+        first = (Drive("E1", self.drive, "[drive]" if e1 is None else e1.where),) if self.drive else ()
+        return first + tuple(d for d in self.axis_drives if d.axis != "E1")
+
     def drive_of(self, axis: str) -> Drive | None:
         """The drive table of a redundant axis (E1, E2, T1), None when the cell gives it none."""
         return next((d for d in self.drives if d.axis == axis), None)
 
     def driver(self, axis: str) -> str:
-        """Who drives a redundant axis: "canopen" (its own drive, the CAN stream) or "controller"."""
-        drive = self.drive_of(axis)
-        return "canopen" if drive is not None and drive.canopen else "controller"
+        """Who drives a redundant axis: "canopen" (its own drive, the CAN stream: [positioner] drive for E1
+        and E2, [track] drive for T1) or "controller"."""
+        if self.track is not None and axis == self.track.name:
+            return self.track.drive
+        return self.positioner_drive
+
+    def on_canopen(self, axis: str) -> bool:
+        """Whether a redundant axis is on its own drive (its set points come from the CAN stream)."""
+        return self.driver(axis) == "canopen"
 
     def linear(self) -> np.ndarray:
         """Per axis, in the cell's order: True for a linear axis (the track: metres), False for a rotary one."""
@@ -505,8 +519,8 @@ def read_cell(path: str | Path, allow_to_fill: bool = False, collect: bool = Fal
         drivers = {a.name: values.get("positioner_drive", "controller") for a in positioner_axes or ()}
         if track is not None:
             drivers[track.name] = track.drive
-        values["drives"] = parse_drives(path, data, redundant or ["E1"], drivers)
-        e1 = next((d for d in values["drives"] if d.axis == "E1"), None)
+        values["axis_drives"] = parse_drives(path, data, redundant or ["E1"], drivers)
+        e1 = next((d for d in values["axis_drives"] if d.axis == "E1"), None)
         values["drive"] = {} if e1 is None else e1.table
     if found.problems:
         raise CellProblems(found.problems)

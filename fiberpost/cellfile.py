@@ -635,7 +635,7 @@ def describe(cell) -> tuple[list[str], list[str]]:
         kind = (f"lead {drive.get('lead_mm')!r} mm, load {drive.get('load_mass_kg')!r} kg" if drive.linear else
                 f"gear {drive.get('gear_ratio')!r}, load {drive.get('load_inertia_kgm2')!r} kg m^2")
         lines.append(f"drive {drive.where} of {drive.axis}: node {drive.get('node_id')!r}, {kind}; "
-                     + ("the axis is on this drive (its CAN stream)" if drive.canopen else
+                     + ("the axis is on this drive (its CAN stream)" if cell.on_canopen(drive.axis) else
                         "the controller drives the axis (the table serves cosim, can and run --can)"))
     problems += _stream_problems(cell)
     try:

@@ -52,17 +52,16 @@ class Drive:
 
     ``axis``: E1, E2 or T1; ``table``: its keys as the cell file gives them;
     ``where``: how messages name the table (``[drive]`` or ``[drive.T1]``);
-    ``linear``: a linear axis (``lead_mm``, ``load_mass_kg``); ``canopen``: the
-    axis is on this drive (its set points come from the CAN stream), else the
-    controller drives it and the table serves the co-simulation, ``can`` and
-    ``run --can``.
+    ``linear``: a linear axis (``lead_mm``, ``load_mass_kg``). Who drives the
+    axis is the cell's (:meth:`fiberpost.cell.Cell.driver`): on CANopen the axis
+    takes its set points from the CAN stream, else the controller drives it and
+    the table serves the co-simulation, ``can`` and ``run --can``.
     """
 
     axis: str
     table: dict[str, Any] = field(default_factory=dict)
     where: str = "[drive]"
     linear: bool = False
-    canopen: bool = False
 
     def get(self, key: str, default: Any = None) -> Any:
         return self.table.get(key, default)
@@ -130,7 +129,7 @@ def drive_tables(path: Path, data: dict[str, Any], redundant: list[str]) -> dict
 def parse_drives(path: Path, data: dict[str, Any], redundant: list[str],
                  drivers: dict[str, str]) -> tuple[Drive, ...]:
     """Every drive of the cell (:func:`drive_tables`), its keys checked against its axis's kind (rotary or
-    linear), ``drivers`` (axis -> "controller" | "canopen") applied, each CANopen axis with a table, and the
+    linear), each axis that ``drivers`` (axis -> "controller" | "canopen") puts on CANopen with a table, the
     node ids and RPDO1 identifiers distinct (every drive is a node of the one bus). CellError naming the
     file, the table and key, and the cause."""
     tables = drive_tables(path, data, redundant)
@@ -146,7 +145,7 @@ def parse_drives(path: Path, data: dict[str, Any], redundant: list[str],
                 kind = "a linear axis (a track)" if linear else "a rotary axis"
                 raise _fail(path, f"{where} {key}", f"{axis} is {kind}: give {instead} in place of {key}")
             raise _fail(path, where, f"unknown key {key!r} (known: {', '.join(sorted(allowed))})")
-        out.append(Drive(axis, table, where, linear, drivers.get(axis) == "canopen"))
+        out.append(Drive(axis, table, where, linear))
     for axis, driver in drivers.items():
         if driver == "canopen" and axis not in tables:
             owner = "[track] drive" if is_linear(axis) else "[positioner] drive"
@@ -219,7 +218,7 @@ def check_program_drives(cell: "Cell") -> None:
     vendor (co-simulation and CAN streams only), or let the controller drive that axis."""
     if not cell.multi_axis:
         return
-    own = [d for d in cell.drives if d.canopen]
+    own = [d for d in cell.drives if cell.on_canopen(d.axis)]
     if own:
         keys = ", ".join(("[track] drive" if d.linear else "[positioner] drive") + f" (for {d.axis})" for d in own)
         raise CellError(f"{cell.path}: {keys}: is \"canopen\" in a cell with several redundant axes "

@@ -86,7 +86,7 @@ def run_job(cell: Cell, task: Task, options: PlanOptions = PlanOptions(), target
         files["cosim"] = drives_files(cell, cosims)
         cosim_record = _per_axis(cell, {axis: {key: r.report[key] for key in _COSIM_KEYS if key in r.report}
                                         for axis, r in cosims.items()})
-    streamed = [d for d in cell.drives if can or d.canopen]
+    streamed = [d for d in cell.drives if can or cell.on_canopen(d.axis)]
     if streamed:
         report(progress, 0.95, "CAN stream")
         records = {}
@@ -130,7 +130,7 @@ def _per_axis(cell: Cell, records: dict[str, dict]) -> dict:
 def _stream(cell: Cell, traj, drive) -> tuple[list, dict]:
     """One drive's CAN stream along the trajectory, checked, and summary.json's record of it (its file under
     can/, frames, node, cycle, trigger waits, drift budget and quick stop slip). The drift budget refuses the
-    stream of an axis on its own drive (``drive.canopen``) and only warns in the record of one the controller
+    stream of an axis on its own drive (:meth:`Cell.on_canopen`) and only warns in the record of one the controller
     drives."""
     from .canbus.check import check_stream
     from .canbus.drift import stream_records
@@ -140,7 +140,7 @@ def _stream(cell: Cell, traj, drive) -> tuple[list, dict]:
     settings = settings_for(cell, axis=drive.axis)
     what = "the CAN stream" if len(cell.drives) == 1 else f"the CAN stream of {drive.axis}"
     records = stream_records(cell, settings, [("the course", traj)], f"{what}, nothing written",
-                             refuse=drive.canopen)
+                             refuse=cell.on_canopen(drive.axis))
     frames, _ = build_stream(traj, settings)
     problems = check_stream(frames, settings, traj)
     if problems:

@@ -185,7 +185,7 @@ def _per_canopen_axis(cell: Cell, record) -> dict[str, Any] | None:
     from .drives import positioner_only
 
     drives = getattr(cell, "drives", ())
-    canopen = [d.axis for d in drives if d.canopen]
+    canopen = [d.axis for d in drives if cell.on_canopen(d.axis)]
     if not canopen:
         return None
     if positioner_only(drives):

@@ -268,7 +268,7 @@ def _plan_links(cell: Cell, courses: list[CourseResult], which: list[int], scene
 def ply_drives(cell: Cell, can: bool = False) -> None:
     """A ply streams the positioner's E1 drive only (can/ply.log): FiberpostError, before anything is planned,
     for a cell with a stream to write for another axis (on its own drive, or any drive with ``can``)."""
-    others = [d.axis for d in cell.drives if d.axis != "E1" and (can or d.canopen)]
+    others = [d.axis for d in cell.drives if d.axis != "E1" and (can or cell.on_canopen(d.axis))]
     if others:
         raise FiberpostError(f"{cell.path}: a ply writes the CAN stream of the positioner's E1 drive only "
                              f"(can/ply.log), not yet of {', '.join(others)} (drive tables "

@@ -1,0 +1,354 @@
+"""Drives per axis (issue 26): [drive.E1] and [drive.T1] tables, one FMU per axis, one CAN stream per drive.
+
+The cell is the bundled KR 210 on its track (E1 + T1) with a drive table for each axis; its trajectory is the
+one `fiberpost plan cells/kr210-track-mandrel.toml --step 10 --track-step 100` writes, stored under
+tests/snapshots.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cli_helper import fiberpost
+from fiberpost.cellload import load_cell
+from fiberpost.errors import CellError, FiberpostError
+from fiberpost.resources import cells_dir
+from fiberpost.trajectory import read_trajectory_csv
+
+SNAPSHOTS = Path(__file__).parent / "snapshots"
+TRACK_TRAJ = SNAPSHOTS / "kr210-track-mandrel-trajectory.csv"
+E1_DRIVE = """[drive.E1]                 # the positioner's servo drive
+node_id = 1
+cycle_ms = 4.0
+encoder_counts = 1048576
+gear_ratio = 120.0
+motor_inertia_kgm2 = 0.002
+load_inertia_kgm2 = 25.0
+max_motor_torque_nm = 5.0
+max_tcp_deviation_mm = 0.5
+"""
+T1_DRIVE = """[drive.T1]                 # the track's: a rack and pinion, 20 mm of travel per motor revolution
+node_id = 2
+cycle_ms = 4.0
+encoder_counts = 1048576
+lead_mm = 20.0
+motor_inertia_kgm2 = 0.005
+load_mass_kg = 2000.0
+max_motor_torque_nm = 20.0
+max_tcp_deviation_mm = 0.5
+clock_ppm = 20.0
+trigger_latency_ms = 0.5
+"""
+LEAD_M, COUNTS = 0.020, 1048576
+T1_INCREMENT_M = LEAD_M / COUNTS          # 1.9e-8 m: one encoder increment of T1
+
+
+def track_cell(folder: Path, name: str, drives: str | None = None, replace: dict[str, str] | None = None) -> Path:
+    """kr210-track-mandrel with its [drive] table replaced by ``drives`` (default [drive.E1] and [drive.T1]),
+    ``replace`` applied, written into ``folder`` with absolute paths to the bundled URDF and task."""
+    text = (cells_dir() / "kr210-track-mandrel.toml").read_text()
+    text = text.replace('"kr210-track-mandrel/', f'"{(cells_dir() / "kr210-track-mandrel").as_posix()}/')
+    start, end = text.index("[drive]\n"), text.index("[collision]")
+    text = text[:start] + (E1_DRIVE + "\n" + T1_DRIVE if drives is None else drives) + "\n" + text[end:]
+    for old, new in (replace or {}).items():
+        assert old in text, old
+        text = text.replace(old, new)
+    path = folder / f"{name}.toml"
+    path.write_text(text)
+    return path
+
+
+NO_PROGRAM = {'vendor = "kuka"\n': ""}
+T1_CANOPEN = {"step_mm = 10.0\n": 'step_mm = 10.0\ndrive = "canopen"\n'}
+
+
+@pytest.fixture(scope="module")
+def cells(tmp_path_factory) -> dict[str, Path]:
+    folder = tmp_path_factory.mktemp("cells")
+    return {"drives": track_cell(folder, "drives"),
+            "t1-canopen": track_cell(folder, "t1-canopen", replace={**T1_CANOPEN, **NO_PROGRAM})}
+
+
+@pytest.fixture(scope="module")
+def fmu_cache(axis_fmu):
+    """The axis FMU's private cache as FIBERPOST_CACHE for the module (the default FMU is found there)."""
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("FIBERPOST_CACHE", str(axis_fmu.parent))
+        yield axis_fmu
+
+
+@pytest.fixture(scope="module")
+def cosims(cells, fmu_cache):
+    from fiberpost.cosim.run import cosimulate_drives
+
+    cell = load_cell(cells["drives"])
+    traj = read_trajectory_csv(TRACK_TRAJ, cell.axes)
+    return cell, traj, cosimulate_drives(cell, traj)
+
+
+# The cell's drives.
+
+def test_drive_tables_per_axis_give_each_axis_its_drive_and_the_controller_drives_both(cells):
+    cell = load_cell(cells["drives"])
+    assert [(d.axis, d.where, d.linear) for d in cell.drives] == [("E1", "[drive.E1]", False),
+                                                                 ("T1", "[drive.T1]", True)]
+    assert cell.driver("E1") == cell.driver("T1") == "controller"
+    assert cell.drive == cell.drive_of("E1").table       # [drive] consumers still see E1's table
+    assert load_cell(cells["t1-canopen"]).on_canopen("T1")
+
+
+def test_a_linear_drive_moves_lead_mm_per_motor_revolution(cells):
+    from fiberpost.canbus.stream import settings_for
+
+    cell = load_cell(cells["drives"])
+    t1 = cell.drive_of("T1")
+    assert t1.gear(cell.path, "a test") == pytest.approx(2 * math.pi / LEAD_M)        # motor rad per m
+    assert t1.increments_per_unit(cell.path, "a test") == pytest.approx(COUNTS / LEAD_M)
+    s = settings_for(cell, axis="T1")
+    assert (s.axis, s.column, s.linear, s.node_id, s.rpdo_id) == ("T1", 7, True, 2, 0x202)
+    assert s.max_position == math.floor(3.0 * COUNTS / LEAD_M)             # T1 max 3000 mm
+    assert s.position_text(s.max_position) == "3000.0000 mm of T1"
+    assert settings_for(cell, axis="E1").rpdo_id == 0x201
+
+
+@pytest.mark.parametrize("drives, replace, message", [
+    (E1_DRIVE + "\n" + T1_DRIVE.replace("lead_mm = 20.0", "gear_ratio = 20.0"), {},
+     "[drive.T1] gear_ratio: T1 is a linear axis (a track): give lead_mm (mm of travel per motor revolution) in "
+     "place of gear_ratio"),
+    (E1_DRIVE.replace("load_inertia_kgm2 = 25.0", "load_mass_kg = 25.0") + "\n" + T1_DRIVE, {},
+     "[drive.E1] load_mass_kg: E1 is a rotary axis: give load_inertia_kgm2 (the inertia about the axis) in "
+     "place of load_mass_kg"),
+    (E1_DRIVE + "\n" + T1_DRIVE.replace("[drive.T1]", "[drive.T2]"), {},
+     "[drive.T2]: 'T2' is no redundant axis of the cell (its redundant axes: E1, T1); a drive table is "
+     "[drive.<axis>] for one of them"),
+    (E1_DRIVE + "\n" + T1_DRIVE.replace("node_id = 2", "node_id = 1"), {},
+     "[drive.T1] node_id: 1 is also [drive.E1] node_id: every drive is a node of its own on the bus (give each "
+     "a distinct node id, 1..127)"),
+    (E1_DRIVE + "\n" + T1_DRIVE.replace("node_id = 2", "node_id = 2\nrpdo_cob_id = 0x201"), {},
+     "[drive.T1] rpdo_cob_id: 0x201 is also the RPDO1 of [drive.E1]: every drive needs an RPDO1 identifier of "
+     "its own on the bus"),
+    (E1_DRIVE + "\n" + T1_DRIVE.replace("lead_mm = 20.0", "lead_mm = 20.0\nlead_angle = 1"), {},
+     "[drive.T1]: unknown key 'lead_angle' (known: "),
+    ("[drive]\nnode_id = 1\n\n" + T1_DRIVE, {},
+     "[drive]: gives both drive keys (node_id) and per-axis tables ([drive.T1]): give the one drive of the "
+     "positioner's E1 as [drive], or every drive as [drive.<axis>]"),
+    (E1_DRIVE.replace("[drive.E1]", "[drive]"), T1_CANOPEN,
+     "[track] drive: is \"canopen\" and the cell has no drive table for T1 ([drive.T1] with node_id, cycle_ms, "
+     "encoder_counts, lead_mm, ...) ([drive] alone is the positioner's E1 drive): give the drive, or drive = "
+     "\"controller\""),
+    (E1_DRIVE + "\n" + T1_DRIVE, {"step_mm = 10.0\n": 'step_mm = 10.0\ndrive = "belt"\n'},
+     "[track] drive: must be \"controller\" (T1 an external axis of the robot controller) or \"canopen\" (its "
+     "own drive, [drive.T1]), got 'belt'"),
+], ids=["gear-on-linear", "mass-on-rotary", "no-such-axis", "same-node", "same-rpdo", "unknown-key",
+        "both-forms", "canopen-without-table", "unknown-driver"])
+def test_a_bad_drive_table_is_one_error_naming_the_file_the_key_and_the_cause(tmp_path, drives, replace,
+                                                                             message):
+    path = track_cell(tmp_path, "bad", drives, replace)
+    with pytest.raises(CellError) as err:
+        load_cell(path, check_kinematics=False)
+    assert str(err.value).startswith(f"{path}: {message}")
+    problems = fiberpost("cell", "check", str(path))
+    assert problems.returncode == 1 and message in problems.stdout + problems.stderr
+
+
+def test_a_drive_value_is_checked_where_it_is_used_naming_its_table(cells, tmp_path, fmu_cache):
+    from fiberpost.cosim.run import cosimulate
+
+    path = track_cell(tmp_path, "lead0", E1_DRIVE + "\n" + T1_DRIVE.replace("lead_mm = 20.0", "lead_mm = 0"))
+    cell = load_cell(path)
+    traj = read_trajectory_csv(TRACK_TRAJ, cell.axes)
+    with pytest.raises(FiberpostError, match=r"\[drive\.T1\] lead_mm must be a positive number for the "
+                                             r"co-simulation, got 0$"):
+        cosimulate(cell, traj, axis="T1")
+
+
+def test_programs_of_a_cell_with_an_axis_on_its_own_drive_among_several_are_refused_before_planning(tmp_path):
+    from fiberpost.drives import check_program_drives
+
+    cell = load_cell(track_cell(tmp_path, "prog", replace=T1_CANOPEN))
+    with pytest.raises(CellError, match=r'\[track\] drive \(for T1\): is "canopen" in a cell with several '
+                                        r"redundant axes \(E1, T1\); the robot programs cannot leave"):
+        check_program_drives(cell)
+    check_program_drives(load_cell(track_cell(tmp_path, "both-controller")))
+
+
+# One FMU per axis.
+
+def test_each_drive_is_cosimulated_by_its_own_fmu_within_max_tcp_deviation(cosims, fmu_cache):
+    cell, traj, results = cosims
+    assert list(results) == ["E1", "T1"]
+    for axis, r in results.items():
+        report = r.report
+        assert report["passed"], (axis, report["failures"])
+        assert report["tcp_deviation_mm"]["limit"] == 0.5
+        assert 0 < report["tcp_deviation_mm"]["max"] < 0.5
+        assert 0 < report["torque"]["peak_fraction"] < 1 and report["torque"]["saturated_s"] == 0
+        assert report["fmu"] == fmu_cache.name                 # one FMU source, built once and cached
+    assert "following_error_deg" in results["E1"].report and "following_error_mm" in results["T1"].report
+
+
+def test_the_linear_axis_model_runs_in_metres_and_its_error_is_the_tcp_deviation(cosims):
+    cell, traj, results = cosims
+    t1 = results["T1"]
+    column = cell.axes.index("T1")
+    spline = traj.spline()
+    np.testing.assert_allclose(t1.setpoint, spline(np.minimum(t1.t, traj.t[-1]))[:, column], atol=1e-12)
+    np.testing.assert_array_equal(t1.tcp_deviation, np.abs(t1.error))
+    assert np.max(np.abs(t1.error)) < 1e-4                     # within 0.1 mm all along the 3 m helix
+    assert t1.report["following_error_mm"]["max"] == pytest.approx(np.max(np.abs(t1.error)) * 1000, abs=1e-9)
+
+
+def test_the_rotary_axis_error_moves_the_tcp_by_its_radius_with_the_track_carrying_the_robot(cosims):
+    from fiberpost.cosim.run import tcp_radius
+
+    cell, traj, results = cosims
+    e1 = results["E1"]
+    q = traj.spline()(np.minimum(e1.t, traj.t[-1]))
+    radius = tcp_radius(cell, q, "E1")
+    # The TCP lays on the 250 mm mandrel wherever the track stands (within the 0.1 mm path tolerance).
+    assert np.all(np.abs(radius[e1.t <= traj.duration] - 0.25) < 2e-4)
+    np.testing.assert_allclose(e1.tcp_deviation, np.abs(e1.error) * radius, rtol=1e-12)
+
+
+def test_cosim_writes_a_csv_and_a_plot_per_axis_and_one_report(cells, tmp_path, fmu_cache):
+    run = fiberpost("cosim", str(TRACK_TRAJ), "--cell", str(cells["drives"]), "-o", str(tmp_path / "out"))
+    assert run.returncode == 0, run.stderr
+    out = tmp_path / "out"
+    assert sorted(p.name for p in out.iterdir() if p.name != ".fiberpost") == ["E1.csv", "E1.png", "T1.csv",
+                                                                             "T1.png", "report.json"]
+    report = json.loads((out / "report.json").read_text())
+    assert report["passed"] and report["failures"] == [] and list(report["axes"]) == ["E1", "T1"]
+    t1 = np.loadtxt(out / "T1.csv", delimiter=",", skiprows=1)
+    first_t1_mm = float(TRACK_TRAJ.read_text().splitlines()[1].split(",")[-1])
+    assert t1[0, 1] == pytest.approx(first_t1_mm, abs=1e-6)      # mm, as the trajectory file gives T1
+    assert "T1:" in run.stdout and "following error max" in run.stdout and " mm, rms " in run.stdout
+
+
+def test_a_failing_axis_fails_the_cosimulation_naming_it(cells, tmp_path, fmu_cache):
+    tight = track_cell(tmp_path, "tight", E1_DRIVE + "\n" + T1_DRIVE.replace("max_tcp_deviation_mm = 0.5",
+                                                                              "max_tcp_deviation_mm = 0.001"))
+    run = fiberpost("cosim", str(TRACK_TRAJ), "--cell", str(tight), "-o", str(tmp_path / "out"))
+    assert run.returncode == 1
+    assert "error: T1: the track lag moves the TCP by" in run.stderr and "E1:" not in run.stderr
+
+
+# One CAN stream per drive.
+
+def test_a_t1_stream_decodes_back_to_the_trajectorys_t1_within_one_increment(cells, tmp_path):
+    import can
+
+    from fiberpost.canbus import cia402 as co
+    from fiberpost.canbus.stream import STATE_CYCLES, settings_for
+
+    cell = load_cell(cells["t1-canopen"])
+    traj = read_trajectory_csv(TRACK_TRAJ, cell.axes)
+    out = tmp_path / "can" / "T1.log"
+    run = fiberpost("can", str(TRACK_TRAJ), "--cell", str(cells["t1-canopen"]), "--axis", "T1", "-o", str(out))
+    assert run.returncode == 0, run.stderr
+    settings = settings_for(cell, axis="T1")
+    rpdo = [co.parse_rpdo1(bytes(m.data)) for m in can.LogReader(str(out)) if m.arbitration_id == 0x202]
+    sent = np.array([p for w, p in rpdo if w == co.ENABLE_OPERATION])
+    # After the enabling cycles, the RPDO sent with SYNC k carries the set point for SYNC k + 1.
+    course = sent[STATE_CYCLES:-1] / settings.increments_per_rad
+    t = settings.cycle * np.arange(1, len(course) + 1)
+    t1 = traj.spline()(np.minimum(t, traj.t[-1]))[:, cell.axes.index("T1")]
+    assert len(course) == math.ceil((traj.duration + 0.5) / settings.cycle - 1e-9)
+    assert np.max(np.abs(course - t1)) <= 0.5 * T1_INCREMENT_M + 1e-12
+    assert np.ptp(course) > 2.0                               # the track does travel: over 2 m
+
+
+def test_can_check_finds_the_drive_by_its_node_and_checks_it_against_its_axis_limits(cells, tmp_path):
+    out = tmp_path / "T1.log"
+    assert fiberpost("can", str(TRACK_TRAJ), "--cell", str(cells["t1-canopen"]), "--axis", "T1",
+                     "-o", str(out)).returncode == 0
+    ok = fiberpost("can-check", str(out), "--cell", str(cells["t1-canopen"]), "--trajectory", str(TRACK_TRAJ))
+    assert ok.returncode == 0 and "node 2 (T1)" in ok.stdout and "check passed" in ok.stdout
+    # Against E1's drive the identifiers are not its own; against a shorter track the set points leave it.
+    assert fiberpost("can-check", str(out), "--cell", str(cells["t1-canopen"]), "--axis", "E1").returncode == 1
+    short = track_cell(tmp_path, "short", replace={"T1 = { min = -3000": "T1 = { min = -2000", **NO_PROGRAM})
+    bad = fiberpost("can-check", str(out), "--cell", str(short))
+    assert bad.returncode == 1 and "is outside the software limits" in bad.stderr
+
+
+def test_can_asks_for_the_axis_when_the_cell_has_several_drives(cells, tmp_path):
+    run = fiberpost("can", str(TRACK_TRAJ), "--cell", str(cells["drives"]), "-o", str(tmp_path / "x.log"))
+    assert run.returncode == 1 and "the cell has drives for E1, T1: name the axis (--axis)" in run.stderr
+
+
+@pytest.fixture(scope="module")
+def short_run(cells, tmp_path_factory, fmu_cache):
+    """`fiberpost run` of the T1-on-CANopen cell (no program) along the first 40 frames of its helix."""
+    folder = tmp_path_factory.mktemp("run")
+    task = folder / "short.csv"
+    task.write_text("\n".join((cells_dir() / "kr210-track-mandrel" / "helix30_3m.csv").read_text()
+                              .splitlines()[:41]) + "\n")
+    run = fiberpost("run", str(cells["t1-canopen"]), str(task), "-o", str(folder / "out"), "--step", "10",
+                    "--track-step", "100", "--quiet")
+    return run, folder / "out"
+
+
+def test_run_writes_the_stream_of_the_canopen_axis_only_and_cosimulates_both(short_run):
+    run, out = short_run
+    assert run.returncode == 0, run.stderr
+    assert sorted(p.name for p in (out / "can").iterdir()) == ["T1.log"]
+    assert sorted(p.name for p in (out / "cosim").iterdir()) == ["E1.csv", "E1.png", "T1.csv", "T1.png",
+                                                                  "report.json"]
+    summary = json.loads((out / "summary.json").read_text())
+    record = summary["can"]["axes"]["T1"]
+    assert list(summary["can"]["axes"]) == ["T1"] and record["file"] == "can/T1.log" and record["node_id"] == 2
+    assert record["drift_budget"]["within"] and "drive_deceleration_mm_s2" in record["quick_stop_slip"]
+    assert list(summary["cosim"]["axes"]) == ["E1", "T1"]
+    assert "CAN stream for the T1 drive (node 2)" in run.stdout
+
+
+def test_runs_t1_stream_is_the_planned_trajectorys_t1(short_run, cells):
+    from fiberpost.canbus.check import check_stream
+    from fiberpost.canbus.files import read_stream
+    from fiberpost.canbus.stream import settings_for
+
+    run, out = short_run
+    cell = load_cell(cells["t1-canopen"])
+    traj = read_trajectory_csv(out / "plan" / "trajectory.csv", cell.axes)
+    assert check_stream(read_stream(out / "can" / "T1.log"), settings_for(cell, axis="T1"), traj) == []
+
+
+def test_run_with_can_streams_every_drive_of_a_controller_driven_cell(cells, tmp_path, fmu_cache):
+    from fiberpost.drives import stream_file
+    from fiberpost.job import _stream
+
+    cell = load_cell(cells["drives"])
+    traj = read_trajectory_csv(TRACK_TRAJ, cell.axes)
+    names = [stream_file(cell.drives, d.axis) for d in cell.drives]
+    assert names == ["E1.log", "T1.log"]
+    frames, record = _stream(cell, traj, cell.drive_of("E1"))
+    # E1's 100 ppm, 2 ms budget is beyond the limit on this fast course: warned of, not refused, as the
+    # controller drives E1.
+    assert record["file"] == "can/E1.log" and record["node_id"] == 1 and not record["drift_budget"]["within"]
+
+
+# Cells with one drive, the positioner's E1, as before.
+
+def test_a_one_drive_cell_keeps_its_drive_table_and_its_files(kr210, irb2400):
+    from fiberpost.drives import positioner_only, stream_file
+
+    for cell in (kr210, irb2400):
+        assert [(d.axis, d.where, d.linear) for d in cell.drives] == [("E1", "[drive]", False)]
+        assert positioner_only(cell.drives) and stream_file(cell.drives, "E1") == "positioner.log"
+
+
+def test_the_bundled_track_cells_drive_is_its_positioners_and_keeps_the_one_drive_files(fmu_cache):
+    from fiberpost.cosim.run import cosimulate_drives, drives_files, drives_report
+
+    cell = load_cell(cells_dir() / "kr210-track-mandrel.toml")
+    assert [(d.axis, d.where) for d in cell.drives] == [("E1", "[drive]")]
+    traj = read_trajectory_csv(TRACK_TRAJ, cell.axes)
+    results = cosimulate_drives(cell, traj)
+    assert list(results) == ["E1"] and drives_report(cell, results) is results["E1"].report
+    assert sorted(drives_files(cell, results)) == ["cosim.csv", "cosim.png", "report.json"]
+    # E1 itself, not the trajectory's last column (T1), is what the FMU follows.
+    np.testing.assert_allclose(results["E1"].setpoint[0], traj.q[0, cell.axes.index("E1")], atol=1e-12)
