@@ -562,9 +562,12 @@ def _stream_problems(cell) -> list[str]:
 def _program_problems(cell) -> list[str]:
     """What `post` would refuse in the cell's programs (the vendor, program and signal names, the output
     numbers: :func:`fiberpost.post.check_names`), so that `cell check` says it before anything is planned."""
+    from .drives import check_program_drives
     from .post import check_names
 
     try:
+        if "vendor" in cell.controller:
+            check_program_drives(cell)
         check_names(cell, tows=cell.head is not None)
     except FiberpostError as exc:
         return [str(exc)]
@@ -631,7 +634,9 @@ def describe(cell) -> tuple[list[str], list[str]]:
     if cell.cam_frame is not None:
         lines.append(f"CAM frame (courses placed by it): {mm(cell.cam_frame[:3, 3])} mm, abc "
                      f"{deg(matrix_to_euler_zyx(cell.cam_frame[:3, :3]))} deg in the workpiece frame")
-    for drive in cell.drives:
+    from .drives import positioner_only
+
+    for drive in () if positioner_only(cell.drives) else cell.drives:
         kind = (f"lead {drive.get('lead_mm')!r} mm, load {drive.get('load_mass_kg')!r} kg" if drive.linear else
                 f"gear {drive.get('gear_ratio')!r}, load {drive.get('load_inertia_kgm2')!r} kg m^2")
         lines.append(f"drive {drive.where} of {drive.axis}: node {drive.get('node_id')!r}, {kind}; "

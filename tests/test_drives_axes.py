@@ -352,3 +352,75 @@ def test_the_bundled_track_cells_drive_is_its_positioners_and_keeps_the_one_driv
     assert sorted(drives_files(cell, results)) == ["cosim.csv", "cosim.png", "report.json"]
     # E1 itself, not the trajectory's last column (T1), is what the FMU follows.
     np.testing.assert_allclose(results["E1"].setpoint[0], traj.q[0, cell.axes.index("E1")], atol=1e-12)
+
+
+# A second positioner axis: its line is carried by E1.
+
+def _two_axis_positioner(cell_copy) -> Path:
+    """kr210-mandrel on a two-axis positioner: E1 about z, then E2 about its own x, tilted and offset."""
+    return cell_copy("kr210-mandrel", {
+        'axis = "x"\na = 250.0\nd = 1100.0\ndrive = "controller"                    # E1 of the KRL program; '
+        '[drive] for run --can, cosim and can\n':
+            'drive = "controller"\n\n'
+            '[[positioner.axes]]\naxis = "z"\noffset = { xyz = [0, 0, 800], abc = [0, 0, 0] }\n\n'
+            '[[positioner.axes]]\naxis = "x"\noffset = { xyz = [250, 40, 300], abc = [0, 20, 0] }\n',
+        "E1 = { min = -270, max = 270, velocity = 90.0, acceleration = 120.0 }":
+            "E1 = { min = -270, max = 270, velocity = 90.0, acceleration = 120.0 }\n"
+            "E2 = { min = -90, max = 90, velocity = 60.0, acceleration = 100.0 }"})
+
+
+def test_each_positioner_axis_line_is_the_one_its_axis_turns_the_workpiece_about(cell_copy):
+    from fiberpost.kinematics.chain import positioner_axis_line, workpiece_in_world
+
+    cell = load_cell(_two_axis_positioner(cell_copy), check_kinematics=False)
+    assert cell.redundant == ("E1", "E2")
+    rng = np.random.default_rng(26)
+    q_x, delta = rng.uniform(-1.0, 1.0, (5, 2)), 1e-4
+    for k, axis in enumerate(("E1", "E2")):
+        origin, direction = positioner_axis_line(cell, q_x, axis)
+        turned = q_x.copy()
+        turned[:, k] += delta
+        moved = workpiece_in_world(cell, turned)[:, :3, 3]
+        before = workpiece_in_world(cell, q_x)[:, :3, 3]
+        # Turning about the line by delta moves the workpiece origin by delta x (direction x (p - origin)).
+        expected = before + delta * np.cross(np.broadcast_to(direction, before.shape), before - origin)
+        np.testing.assert_allclose(moved, expected, atol=1e-7)
+        np.testing.assert_allclose(np.linalg.norm(direction, axis=-1), 1.0, atol=1e-12)
+
+
+def test_an_e2_drive_is_the_positioners_and_canopen_needs_it(cell_copy, tmp_path):
+    text = _two_axis_positioner(cell_copy).read_text()          # with kr210-mandrel's [drive]
+    e2 = E1_DRIVE.replace("[drive.E1]", "[drive.E2]").replace("node_id = 1", "node_id = 3")
+    path = tmp_path / "e2.toml"
+    path.write_text(text.replace("\n[drive]", "\n[drive.E1]") + "\n" + e2)
+    cell = load_cell(path, check_kinematics=False)
+    assert [(d.axis, d.where, d.linear) for d in cell.drives] == [("E1", "[drive.E1]", False),
+                                                                 ("E2", "[drive.E2]", False)]
+    path.write_text(text.replace('drive = "controller"', 'drive = "canopen"'))
+    with pytest.raises(CellError, match=r'\[positioner\] drive: is "canopen" and the cell has no drive table for '
+                                        r"E2 \(\[drive\.E2\] with node_id, cycle_ms, encoder_counts, gear_ratio"):
+        load_cell(path, check_kinematics=False)
+
+
+# cell check and cell new know the tables.
+
+def test_cell_check_says_what_each_drive_is_and_refuses_a_program_it_cannot_write(cells, tmp_path):
+    run = fiberpost("cell", "check", str(cells["t1-canopen"]))
+    assert run.returncode == 0, run.stderr
+    assert "drive [drive.T1] of T1: node 2, lead 20.0 mm, load 2000.0 kg; the axis is on this drive" in run.stdout
+    with_program = track_cell(tmp_path, "with-program", replace=T1_CANOPEN)
+    run = fiberpost("cell", "check", str(with_program))
+    assert run.returncode == 1 and "the robot programs cannot leave an axis on its own drive out" in run.stderr
+
+
+def test_cell_new_like_a_cell_with_drives_per_axis_keeps_the_positioners(cells, tmp_path):
+    urdf = tmp_path / "kr210_r2700_2.urdf"
+    urdf.write_text((cells_dir() / "kr210-mandrel" / "kr210_r2700_2.urdf").read_text())
+    out = tmp_path / "new.toml"
+    run = fiberpost("cell", "new", str(urdf), "-o", str(out), "--like", str(cells["drives"]))
+    assert run.returncode == 0, run.stderr
+    text = out.read_text()
+    assert "[drive.E1]\nnode_id = 1\n" in text and "\n[drive.T1]" not in text   # the track is not carried over
+    cell = load_cell(out)
+    assert [(d.axis, d.where) for d in cell.drives] == [("E1", "[drive.E1]")]
+    assert cell.drive == load_cell(cells["drives"]).drive

@@ -62,9 +62,9 @@ def ply(cell: str, ply_path: str, out: Path, jobs: int | None, scheduler: str | 
     from ..output import refuse_output
 
     the_cell = _with_clearance(load_cell(resolve_cell(cell)), clearance)
+    ply_drives(the_cell, can)
     if can and not the_cell.drive:
         raise click.BadParameter(f"{the_cell.path} has no [drive] table for the stream's settings", param_hint="--can")
-    ply_drives(the_cell, can)
     if target is not None or "vendor" in the_cell.controller:
         check_program_drives(the_cell)
     check_names(the_cell, target, PostOptions(name))
