@@ -117,7 +117,7 @@ def drive_tables(path: Path, data: dict[str, Any], redundant: list[str]) -> dict
                     f"([drive.{sorted(per_axis)[0]}]): give the one drive of the positioner's E1 as [drive], or "
                     "every drive as [drive.<axis>]")
     if not per_axis:
-        return {"E1": (dict(raw), "[drive]")} if raw else {}
+        return {"E1": (dict(raw), "[drive]")}
     for name in per_axis:
         if name not in redundant:
             what = "no redundant axis" if _AXIS_NAME.fullmatch(name) else "not an axis name"
