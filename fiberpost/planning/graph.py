@@ -160,12 +160,20 @@ def graph_memory(cell: Cell, frames: int, step: float) -> tuple[float, float, in
     the graph and the DP's packed copy), three codes and the DP's predecessors; the IK temporaries of a chunk."""
     lim = cell.limit_arrays()
     samples = int(math.floor((lim["max"][-1] - lim["min"][-1]) / step + 1e-9)) + 1
+    need, cells = node_memory(cell, frames, samples)
+    return need, cells, samples
+
+
+def node_memory(cell: Cell, frames: int, nodes: int) -> tuple[float, float]:
+    """Bytes of a layered graph of ``frames`` layers of ``nodes`` redundant samples each (q_p samples, or the
+    nodes of the redundant axes' grid) and of its search (:func:`graph_memory`), and its location cells."""
+    lim = cell.limit_arrays()
     postures = len(posture_names(cell))
     counts = [turn_count(lim["min"][j], lim["max"][j]) for j in range(cell.robot_dof)]
-    cells = float(frames) * samples * postures
+    cells = float(frames) * nodes * postures
     per_cell = 16.0 * sum(counts) + 3.0 + 8.0 * math.prod(counts) / postures
-    chunk = max(_CHUNK_POSES, samples) * postures * _IK_TEMPORARY_BYTES
-    return cells * per_cell + chunk, cells, samples
+    chunk = max(_CHUNK_POSES, nodes) * postures * _IK_TEMPORARY_BYTES
+    return cells * per_cell + chunk, cells
 
 
 _IK_TEMPORARY_BYTES = 200
