@@ -13,7 +13,9 @@ slerp). Everything is drawn in the cell's world frame, metres, Z up.
 What is drawn: the robot (the URDF's visual elements where they are STL
 meshes or primitives, else its collision bodies; without any collision
 geometry, cylinders between the joint origins), the placement head and the
-roller, the positioner's faceplate and the part, the fixtures, each course (its
+roller, the positioner's faceplate (and the frame of each positioner axis after the
+first, carried by the one before), the track's rail under the robot (the robot's base
+carried along it by T1), the part, the fixtures, each course (its
 task frames' origins) as a line on the part that turns with it, the laid tows
 of a course with tows on a cell with a ``[head]`` as bands on the part
 (:func:`tow_band`), the TCP's trace in the world (courses and links in two
@@ -43,7 +45,7 @@ from .cell import Cell
 from .errors import CellError, FiberpostError
 from .geometry import rot_x, rot_y, rot_z, transform
 from .kinematics import forward, redundant_values, robot_base_in_world
-from .kinematics.chain import positioner_pose
+from .kinematics.chain import positioner_axis_frames, positioner_pose
 from .kinematics.links import read_chain
 from .mesh import read_stl
 from .packages import resolve_uri
@@ -66,11 +68,15 @@ CAMERA_ELEVATIONS_DEG = (20.0, 40.0, 60.0)
 """Tried in turn for the first view of the part: how far above the horizontal the camera looks down."""
 CLEARANCE_SHOWN_S = 0.25
 """s either side of the smallest clearance's time during which its marker is shown."""
+RAIL_WIDTH = 0.5
+RAIL_HEIGHT = 0.06
+RAIL_END = 0.4
+"""m: the track's rail, as wide and high as this, reaches this far past the base at either end of T1's range."""
 
 COLOURS = {
     "robot": 0xF28C28, "tool": 0x505050, "part": 0xD9C7A3, "positioner": 0x8A8F98, "fixture": 0x7A8CA8,
     "course": 0x0044DD, "tow": 0x16A34A, "tow_alt": 0x0E7490, "trace_course": 0xFFD400, "trace_link": 0xFF33CC,
-    "tcp": 0xFF2020, "clearance": 0xFF0000,
+    "tcp": 0xFF2020, "clearance": 0xFF0000, "track": 0x5A5F66,
 }
 """tow, tow_alt: the bands of odd and of even tows, so that neighbouring tows stay apart."""
 
@@ -216,7 +222,7 @@ def _cell_items(cell: Cell, scene, tasks: Sequence[Task]) -> tuple[list[_Item], 
                 items += extra
     # The positioner's faceplate: a hexagonal plate at its flange, across its axis, behind the part and as wide
     # as the part or the courses.
-    axis = np.eye(3)[{"x": 0, "y": 1, "z": 2}[cell.positioner_axis]]
+    axis = np.eye(3)[{"x": 0, "y": 1, "z": 2}[_part_axis(cell)]]
     reach = [cell.part.radius] if cell.part is not None else []
     for task in tasks:
         p = (cell.part_mount @ task.frames)[:, :3, 3]
@@ -225,6 +231,9 @@ def _cell_items(cell: Cell, scene, tasks: Sequence[Task]) -> tuple[list[_Item], 
     thickness = 0.04
     items.append(_Item("faceplate", "positioner", _along_z(-thickness * axis, np.zeros(3)), "cylinder",
                        {"radius": radius, "length": thickness, "segments": 6}, COLOURS["positioner"]))
+    items += _positioner_axis_items(cell, radius)
+    if cell.track is not None:
+        items.append(_rail_item(cell))
     obstacles = scene.obstacles if scene is not None else ()
     for body in obstacles:
         items.append(_body_item(cell, body, COLOURS["part"] if body.name == "part" else COLOURS["fixture"]))
@@ -232,6 +241,47 @@ def _cell_items(cell: Cell, scene, tasks: Sequence[Task]) -> tuple[list[_Item], 
         items.append(_Item("part", "workpiece", transform(rot_y(math.pi / 2), [cell.part.length / 2, 0, 0]),
                            "cylinder", {"radius": cell.part.radius, "length": cell.part.length}, COLOURS["part"]))
     return items, warnings
+
+
+def _part_axis(cell: Cell) -> str:
+    """The letter of the axis that turns the part in the positioner's flange frame: its last axis's."""
+    return cell.positioner_axes[-1].axis if cell.positioner_axes else cell.positioner_axis
+
+
+def _positioner_axis_items(cell: Cell, radius: float) -> list[_Item]:
+    """The frame of each positioner axis after the first (E2, carried by E1): a hub along its axis, half the
+    faceplate's ``radius`` wide, and an arm from the frame before it where the axis stands off it."""
+    items = []
+    for axis in cell.positioner_axes[1:]:
+        carrier = f"positioner-{axis.name}"
+        direction = np.eye(3)[{"x": 0, "y": 1, "z": 2}[axis.axis]]
+        length = 0.6 * radius
+        items.append(_Item(f"{axis.name}-hub", carrier, _along_z(-length / 2 * direction, length / 2 * direction),
+                           "cylinder", {"radius": radius / 2, "length": length, "segments": 6},
+                           COLOURS["positioner"]))
+        back = -axis.offset[:3, :3].T @ axis.offset[:3, 3]              # the frame before, seen from this one
+        if np.linalg.norm(back) > 1e-3:
+            items.append(_Item(f"{axis.name}-arm", carrier, _along_z(back, np.zeros(3)), "cylinder",
+                               {"radius": radius / 6, "length": float(np.linalg.norm(back))},
+                               COLOURS["positioner"]))
+    return items
+
+
+def _rail_item(cell: Cell) -> _Item:
+    """The track's rail in the world: a box along the track's direction under the robot's base (its top at the
+    base's origin, across the base's Z), from T1's minimum to its maximum and :data:`RAIL_END` beyond."""
+    track = cell.track
+    limit = cell.limits[cell.axes.index(track.name)]
+    x = track.direction
+    up = cell.robot_base[:3, 2]
+    z = up - (up @ x) * x
+    z = z / np.linalg.norm(z) if np.linalg.norm(z) > 1e-6 else np.cross(x, [1.0, 0.0, 0.0] if abs(x[0]) < 0.9
+                                                                           else [0.0, 1.0, 0.0])
+    z = z / np.linalg.norm(z)
+    centre = cell.robot_base[:3, 3] + track.origin + (limit.min + limit.max) / 2 * x - RAIL_HEIGHT / 2 * z
+    pose = transform(np.stack([x, np.cross(z, x), z], axis=-1), centre)
+    return _Item("track-rail", "world", pose, "box",
+                 {"size": [limit.max - limit.min + 2 * RAIL_END, RAIL_WIDTH, RAIL_HEIGHT]}, COLOURS["track"])
 
 
 # ------------------------------------------------------------------------------------------------ the tows
@@ -295,17 +345,23 @@ _FIXED = ("world", "workpiece")
 
 
 def _carrier_poses(cell: Cell, carriers: list[str], q: np.ndarray) -> np.ndarray:
-    """World poses (N, len(carriers), 4, 4) of carriers (URDF links, "positioner", "workpiece", "world") for
-    axis values q (N, axes)."""
+    """World poses (N, len(carriers), 4, 4) of carriers (URDF links, "positioner", "workpiece", "world", the
+    frame "positioner-E2" of a positioner axis after the first) for axis values q (N, axes)."""
     out = np.empty((len(q), len(carriers), 4, 4))
-    links = [c for c in carriers if c not in ("world", "workpiece", "positioner")]
+    axes = [c for c in carriers if c.startswith("positioner-")]
+    links = [c for c in carriers if c not in ("world", "workpiece", "positioner") and c not in axes]
     if links:
         base = robot_base_in_world(cell, redundant_values(cell, q))
         base = base[:, None] if base.ndim == 3 else base
         link_poses = base @ read_chain(cell.urdf).poses(links, cell.joints, q[:, :cell.robot_dof])
     flange = cell.positioner_base @ positioner_pose(cell, redundant_values(cell, q))
+    if axes:
+        frames = dict(zip((a.name for a in cell.positioner_axes),
+                          positioner_axis_frames(cell, redundant_values(cell, q))))
     for k, carrier in enumerate(carriers):
-        if carrier == "world":
+        if carrier in axes:
+            out[:, k] = cell.positioner_base @ frames[carrier.removeprefix("positioner-")]
+        elif carrier == "world":
             out[:, k] = np.eye(4)
         elif carrier == "positioner":
             out[:, k] = flange
@@ -318,6 +374,8 @@ def _carrier_poses(cell: Cell, carriers: list[str], q: np.ndarray) -> np.ndarray
 
 def _frame_path(carrier: str) -> str:
     """The meshcat path of a carrier's frame."""
+    if carrier.startswith("positioner-"):
+        return f"/fiberpost/{carrier}"
     return {"world": "/fiberpost/world", "positioner": "/fiberpost/positioner",
             "workpiece": "/fiberpost/positioner/workpiece"}.get(carrier, f"/fiberpost/robot/{carrier}")
 
@@ -616,7 +674,8 @@ def _camera(cell: Cell, items: list[_Item], q0: np.ndarray, tasks: Sequence[Task
     Of the two sides across the axis (either horizontal direction perpendicular to it) and the elevations
     :data:`CAMERA_ELEVATIONS_DEG`, the first view is the one whose sight lines to the part's axis pass through
     the fewest bodies of the positioner and the fixtures, then of the robot, then the lowest, then the one that
-    sees more of the courses' outward normals. Without a part or a course: the whole cell from the front left.
+    sees more of the courses' outward normals. On a cell with a track the box holds the track's rail and the
+    robot too (the whole cell). Without a part or a course: the whole cell from the front left.
     """
     carriers = sorted({i.carrier for i in items} | {"positioner", "workpiece"})
     poses = _carrier_poses(cell, carriers, q0[None])[0]
@@ -627,13 +686,16 @@ def _camera(cell: Cell, items: list[_Item], q0: np.ndarray, tasks: Sequence[Task
     points += [frames[:, :3, 3] for frames in courses]
     if not points:
         return _whole_cell(world)
+    if cell.track is not None:            # the whole cell: the track's rail and the robot on it too
+        points += [_corners(item, pose) for item, pose in zip(items, world)
+                   if item.name == "track-rail" or item.carrier not in _FIXED + ("positioner",)]
     points = np.concatenate(points)
     low, high = points.min(axis=0), points.max(axis=0)
     centre = (low + high) / 2
     size = max(float(np.linalg.norm(high - low)), 0.2)
     distance = 0.6 * size / math.tan(math.radians(CAMERA_FOV_DEG) / 2)
 
-    axis = poses[carriers.index("positioner")][:3, :3] @ np.eye(3)[{"x": 0, "y": 1, "z": 2}[cell.positioner_axis]]
+    axis = poses[carriers.index("positioner")][:3, :3] @ np.eye(3)[{"x": 0, "y": 1, "z": 2}[_part_axis(cell)]]
     level = np.array([axis[0], axis[1], 0.0])
     if np.linalg.norm(level) < 1e-6:                        # a vertical axis: every horizontal side is across it
         sides = [np.array(v, dtype=float) for v in ((0, -1, 0), (-1, 0, 0), (0, 1, 0), (1, 0, 0))]
@@ -651,7 +713,8 @@ def _camera(cell: Cell, items: list[_Item], q0: np.ndarray, tasks: Sequence[Task
         for n, side in enumerate(sides):
             direction = math.cos(e) * side + np.array([0.0, 0.0, math.sin(e)])
             eye = centre + distance * direction
-            hits = [item.carrier in _FIXED or item.carrier == "positioner" for item, pose in held
+            hits = [item.carrier in _FIXED or item.carrier == "positioner" or item.carrier.startswith("positioner-")
+                    for item, pose in held
                     if _blocks(item, pose, eye, targets)]
             seen = int(np.sum(normals @ direction > 0))
             key = (sum(hits), len(hits) - sum(hits), rank, -seen, n)

@@ -157,3 +157,108 @@ def test_the_replay_plays_the_trajectory_in_a_browser(browser, viewed, kr210, tr
     assert errors == []
     assert requests == [viewed.resolve().as_uri()]
     page.close()
+
+
+# ------------------------------------------------------------------------------- several redundant axes
+
+
+def _track_motion(cell) -> "Trajectory":
+    """kr210-track-mandrel: the arm still (A2 -90, A3 90 deg), E1 a quarter turn, T1 from -1000 to 1500 mm over
+    4 s."""
+    from fiberpost.trajectory import Trajectory
+
+    q = np.zeros((3, len(cell.axes)))
+    q[:, 1], q[:, 2] = np.radians(-90.0), np.radians(90.0)
+    q[:, cell.axes.index("E1")] = np.radians([0.0, 45.0, 90.0])
+    q[:, cell.axes.index("T1")] = [-1.0, 0.25, 1.5]
+    return Trajectory(cell.axes, np.array([0.0, 2.0, 4.0]), np.array([-1, -1, -1]), q)
+
+
+def test_the_track_carries_the_robot_and_the_camera_sees_the_whole_rail(browser, tmp_path):
+    """On the page, at t = 0, 2 and 4 s, link_1 stands where the track puts the robot's base: its world position
+    moves by T1's change along the track's direction (world X), within 0.01 mm (the page's rounding); the rail
+    is in the scene, along X over T1's range (6 m) and 0.4 m beyond either end, and every corner of it is in the
+    first view."""
+    from fiberpost.cellload import load_cell
+    from fiberpost.kinematics import robot_base_in_world
+    from fiberpost.kinematics.links import read_chain
+    from fiberpost.resources import resolve_cell
+
+    cell = load_cell(resolve_cell("kr210-track-mandrel"))
+    trajectory = _track_motion(cell)
+    page_file = tmp_path / "replay.html"
+    page_file.write_text(replay_html(cell, trajectory).html)
+    page = browser.new_page(viewport={"width": 1000, "height": 700})
+    errors = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.goto(page_file.resolve().as_uri())
+    page.wait_for_function("window.fiberpost && window.fiberpost.firstFrameMs !== undefined", timeout=30000)
+    where = """(name) => { const fp = window.fiberpost; const v = new fp.THREE.Vector3();
+                           fp.scene.getObjectByName(name).getWorldPosition(v); fp.scene.worldToLocal(v);
+                           return [v.x, v.y, v.z]; }"""
+    corners = """() => { const fp = window.fiberpost; const rail = fp.scene.getObjectByName("track-rail");
+                         const box = new fp.THREE.Box3().setFromObject(rail); const out = [];
+                         for (const x of [box.min.x, box.max.x]) for (const y of [box.min.y, box.max.y])
+                           for (const z of [box.min.z, box.max.z]) {
+                             const v = new fp.THREE.Vector3(x, y, z).project(fp.viewer.camera);
+                             out.push([v.x, v.y, v.z]); }
+                         return out; }"""
+    seen = np.array(page.evaluate(corners))
+    shown = []
+    for t in (0.0, 2.0, 4.0):
+        page.evaluate("(t) => window.fiberpost.setTime(t)", t)
+        shown.append(page.evaluate(where, "link_1"))
+    rail = page.evaluate(where, "track-rail")
+    page.close()
+    shown = np.array(shown)
+    t1 = trajectory.spline()(np.array([0.0, 2.0, 4.0]))[:, cell.axes.index("T1")]
+    np.testing.assert_allclose(shown - shown[0], np.outer(t1 - t1[0], cell.track.direction), atol=1e-5)
+    q = trajectory.spline()(np.array([0.0, 2.0, 4.0]))
+    in_base = read_chain(cell.urdf).poses(["link_1"], cell.joints, q[:, :cell.robot_dof])[:, 0]
+    want = (robot_base_in_world(cell, q[:, cell.robot_dof:]) @ in_base)[:, :3, 3]
+    np.testing.assert_allclose(shown, want, atol=1e-5)
+    assert rail[0] == pytest.approx(0.0, abs=1e-5) and rail[1] == pytest.approx(0.0, abs=1e-5)
+    assert np.all(np.abs(seen[:, :2]) < 1.0) and np.all(np.abs(seen[:, 2]) < 1.0)        # inside the first view
+    assert errors == []
+
+
+def test_the_rail_spans_t1s_range_and_a_second_positioner_axis_has_its_frame(tmp_path):
+    """The rail's box is 6.8 m long (T1 -3000..3000 mm and 0.4 m either side) along X; on a cell with E2, its
+    frame is animated at the pose positioner_axis_frames gives, carried by E1."""
+    import json
+
+    from fiberpost.cellload import load_cell
+    from fiberpost.kinematics.chain import positioner_axis_frames
+    from fiberpost.resources import cells_dir, resolve_cell
+    from fiberpost.trajectory import Trajectory
+
+    cell = load_cell(resolve_cell("kr210-track-mandrel"))
+    page = replay_html(cell, _track_motion(cell)).html
+    data = json.loads(re.search(r'<script type="application/json" id="replay-data">(.*?)</script>', page,
+                                re.S).group(1).replace("<\\/", "</"))
+    rail = [c for c in data["commands"] if c.get("path") == "/fiberpost/world/track-rail" and c["type"] == "set_object"]
+    geometry = rail[0]["object"]["geometries"][0]
+    assert (geometry["width"], geometry["height"], geometry["depth"]) == pytest.approx((6.8, 0.5, 0.06))
+
+    text = (cells_dir() / "planar-2r-track.toml").read_text().replace(
+        '"planar-2r/', f'"{(cells_dir() / "planar-2r").as_posix()}/').replace('axis = "z"\na = 0.0\nd = 0.0\n', "")
+    text = text.replace('drive = "controller"                    # E1 of the program\n',
+                        'drive = "controller"\n\n[[positioner.axes]]\naxis = "z"\n'
+                        'offset = { xyz = [0, 0, 0], abc = [0, 0, 0] }\n\n[[positioner.axes]]\naxis = "y"\n'
+                        'offset = { xyz = [300, 0, 100], abc = [0, 0, 0] }\n')
+    text = text.replace("T1 = {", "E2 = { min = -30, max = 30, velocity = 60, acceleration = 150 }\nT1 = {")
+    (tmp_path / "e2.toml").write_text(text)
+    e2 = load_cell(tmp_path / "e2.toml")
+    q = np.zeros((2, 5))
+    q[:, 2] = np.radians([0.0, 90.0])            # E1
+    q[:, 3] = np.radians([0.0, 20.0])            # E2
+    q[:, 4] = [0.0, 0.3]                         # T1
+    page = replay_html(e2, Trajectory(e2.axes, np.array([0.0, 1.0]), np.array([-1, -1]), q)).html
+    data = json.loads(re.search(r'<script type="application/json" id="replay-data">(.*?)</script>', page,
+                                re.S).group(1).replace("<\\/", "</"))
+    animations = {a["path"]: a for c in data["commands"] if c["type"] == "set_animation" for a in c["animations"]}
+    frame = animations["/fiberpost/positioner-E2"]["clip"]["tracks"][0]
+    position = np.array(frame["values"]).reshape(-1, 3)
+    want = (e2.positioner_base @ positioner_axis_frames(e2, q[:, 2:4])[1])[:, :3, 3]
+    np.testing.assert_allclose(position[[0, -1]], want, atol=1e-5)        # E2's axis 300 mm out, turned by E1
+    assert any(c.get("path") == "/fiberpost/positioner-E2/E2-hub" for c in data["commands"])

@@ -43,6 +43,19 @@ def positioner_pose(cell: Cell, q_x: np.ndarray) -> np.ndarray:
     return pose
 
 
+def positioner_axis_frames(cell: Cell, q_x: np.ndarray) -> list[np.ndarray]:
+    """Positioner base -> the frame of each positioner axis before it turns (its axis along its letter there):
+    offset_1 for E1, offset_1 R(q_E1) offset_2 for E2, ...; (..., 4, 4) each. pos(q) is the last one turned by
+    its axis."""
+    frames: list[np.ndarray] = []
+    turned = None                                     # the axis before, turned: the frame this axis sits in
+    for axis, value in zip(cell.positioner_axes, _positioner_values(cell, q_x)):
+        frame = np.broadcast_to(axis.offset if turned is None else turned @ axis.offset, np.shape(value) + (4, 4))
+        frames.append(frame)
+        turned = frame @ transform(_AXIS_ROTATIONS[axis.axis](value), np.zeros(3))
+    return frames
+
+
 def workpiece_in_world(cell: Cell, q_x: np.ndarray) -> np.ndarray:
     """0T_PB pos(q) PFT_W: world -> workpiece frame, the left part of eq. (4)."""
     return cell.positioner_base @ positioner_pose(cell, q_x) @ cell.part_mount
