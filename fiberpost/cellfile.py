@@ -25,6 +25,7 @@ import numpy as np
 
 from .cell import to_fill
 from .errors import CellError, FiberpostError
+from .units import is_linear, to_user
 
 TO_FILL = "# TO FILL"
 
@@ -594,11 +595,20 @@ def describe(cell) -> tuple[list[str], list[str]]:
     lines.append(f"  base: {mm(cell.robot_base[:3, 3])} mm, abc {deg(matrix_to_euler_zyx(cell.robot_base[:3, :3]))} deg")
     lines.append("limits:       min deg   max deg   deg/s   deg/s^2")
     for limit in cell.limits:
-        lines.append(f"  {limit.name:<6} {math.degrees(limit.min):10.3f} {math.degrees(limit.max):9.3f} "
-                     f"{math.degrees(limit.velocity):7.2f} {math.degrees(limit.acceleration):9.2f}")
+        a = limit.name
+        lines.append(f"  {a:<6} {to_user(a, limit.min):10.3f} {to_user(a, limit.max):9.3f} "
+                     f"{to_user(a, limit.velocity):7.2f} {to_user(a, limit.acceleration):9.2f}"
+                     + ("    (mm, mm/s, mm/s^2)" if is_linear(a) else ""))
     lines.append(f"positioner: axis {cell.positioner_axis}, a {cell.positioner_a * 1000:g} mm, d "
                  f"{cell.positioner_d * 1000:g} mm, base {mm(cell.positioner_base[:3, 3])} mm, abc "
                  f"{deg(matrix_to_euler_zyx(cell.positioner_base[:3, :3]))} deg")
+    for before, axis in zip(cell.positioner_axes, cell.positioner_axes[1:]):
+        lines.append(f"  {axis.name}: about {axis.axis}, offset {mm(axis.offset[:3, 3])} mm, abc "
+                     f"{deg(matrix_to_euler_zyx(axis.offset[:3, :3]))} deg from {before.name}")
+    if cell.track is not None:
+        track = cell.track
+        lines.append(f"track: {track.name} carries the robot's base along [{', '.join(f'{x:g}' for x in np.round(track.direction, 6))}] "
+                     f"from {mm(track.origin)} mm; grid step {track.step * 1000:g} mm")
     lines.append(f"tool: TCP {mm(cell.tcp[:3, 3])} mm from the flange, abc {deg(matrix_to_euler_zyx(cell.tcp[:3, :3]))}"
                  f" deg; {cell.tool_mass:g} kg, centre of gravity {mm(cell.tool_cog)} mm")
     if cell.part is not None:

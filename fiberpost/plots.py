@@ -32,6 +32,7 @@ def profile_data(cell: Cell, plan: Plan, dt: float = 0.004) -> dict:
     return {
         "axes": cell.axes,
         "title": f"{cell.name}: profiles of every axis as a fraction of its limit (dashed)",
+        "limits": redundant_limits(cell) if cell.multi_axis else None,
         "rows": (
             (f"DP path {plan.dp.best.time_s:.3f} s (velocity limits only)",
              (plan.dp.t, (plan.dp.best.q - mid) / half), (tv_dp, v_dp / lim["velocity"]),
@@ -40,6 +41,20 @@ def profile_data(cell: Cell, plan: Plan, dt: float = 0.004) -> dict:
              (t, (q - mid) / half), (t, spline(t, 1) / lim["velocity"]), (t, spline(t, 2) / lim["acceleration"])),
         ),
     }
+
+
+def redundant_limits(cell: Cell) -> str:
+    """The line under profiles.png's legend on a cell with several redundant axes: what +-1 stands for on each of
+    them, in its unit ("E1 -270..270 deg, 90 deg/s, 120 deg/s^2; T1 -3000..3000 mm, 1000 mm/s, 1500 mm/s^2")."""
+    from .units import to_user, unit
+
+    parts = []
+    for limit in cell.limits[cell.robot_dof:]:
+        a = limit.name
+        parts.append(f"{a} {to_user(a, limit.min):.6g}..{to_user(a, limit.max):.6g} {unit(a)}, "
+                     f"{to_user(a, limit.velocity):.6g} {unit(a, 1)}, {to_user(a, limit.acceleration):.6g} "
+                     f"{unit(a, 2)}")
+    return "limits: " + "; ".join(parts)
 
 
 def render_profiles(data: dict) -> bytes:
@@ -53,7 +68,8 @@ def render_profiles(data: dict) -> bytes:
     from .chart import BLACK, PALETTE, Canvas, Panel, nice_ticks, text_width
 
     axes = data["axes"]
-    canvas = Canvas(1040, 520)
+    limits = data.get("limits")
+    canvas = Canvas(1040, 520 if limits is None else 540)
     canvas.text(520, 10, data["title"], scale=2, align="center")
     left, right, top, bottom, gap_x, gap_y = 78, 1030, 62, 452, 42, 58
     width = (right - left - 2 * gap_x) // 3
@@ -80,6 +96,8 @@ def render_profiles(data: dict) -> bytes:
         canvas.line([x, x + 18], [503, 503], color, width=2)
         canvas.text(x + 24, 500, name)
         x += 24 + text_width(name) + 18
+    if limits is not None:
+        canvas.text(520, 520, limits, align="center")
     return canvas.png()
 
 

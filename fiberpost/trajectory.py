@@ -18,7 +18,7 @@ from .spline import CubicSpline
 from .textfile import read_text
 from .units import from_user_array, to_user_array
 
-DECIMALS = 6  # t in s and axis values in degrees are written with 6 decimals
+DECIMALS = 6  # t in s and axis values in degrees (mm on a linear axis) are written with 6 decimals
 MAX_INDEX = 2**53
 MAX_TIME = 1e7        # s
 MAX_DEGREES = 1e6
@@ -63,9 +63,9 @@ class Trajectory:
         return t, self.spline()(t)
 
     def rounded(self) -> "Trajectory":
-        """The trajectory as its CSV stores it (6 decimals of s and of degrees)."""
+        """The trajectory as its CSV stores it (6 decimals of s and of degrees, of mm on a linear axis)."""
         t = np.round(self.t, DECIMALS)
-        q = np.radians(np.round(np.degrees(self.q), DECIMALS))
+        q = from_user_array(self.axes, np.round(to_user_array(self.axes, self.q), DECIMALS))
         return Trajectory(self.axes, t, self.task_index.copy(), q)
 
 
@@ -143,7 +143,7 @@ def read_trajectory_csv(path: str | Path, axes: tuple[str, ...]) -> Trajectory:
                                   f"{fields[1]}")
         if abs(values[0]) > MAX_TIME or max(abs(v) for v in values[2:]) > MAX_DEGREES:
             raise TrajectoryError(f"{path}:{lineno}: a value beyond any trajectory (t up to {MAX_TIME:g} s, axes up "
-                                  f"to {MAX_DEGREES:g} deg): {line!r}")
+                                  f"to {MAX_DEGREES:g} deg, or mm on a linear axis): {line!r}")
         rows.append((lineno, values))
     if len(rows) < 2:
         raise TrajectoryError(f"{path}: {len(rows)} knot(s); a trajectory needs at least 2")

@@ -206,3 +206,55 @@ def test_a_second_positioner_axis_joins_the_grid(tmp_path):
     assert "E2 range (deg)" in run.stdout.splitlines()[1]
     image = Image.open(tmp_path / "out" / "reachability.png")
     assert image.height >= 4 * 3.2 * 80                                   # the shares, then E1 x E2, E1 x T1, E2 x T1
+
+
+# ------------------------------------------------------------------ T1 in mm beside the diagnosis: profiles, files
+
+
+def test_profiles_png_says_what_plus_minus_one_is_on_the_redundant_axes():
+    """Every axis is drawn as a fraction of its limits; on a cell with a track a line under the legend gives the
+    redundant axes' limits in their units (T1 in mm, mm/s, mm/s^2) and the figure is 20 px taller; a one-axis
+    cell's figure has no such line (520 px, as before)."""
+    import matplotlib.image
+
+    from fiberpost.cellload import load_cell
+    from fiberpost.plots import redundant_limits, render_profiles
+
+    cell = load_cell(PLANAR)
+    assert redundant_limits(cell) == ("limits: E1 -180..180 deg, 60 deg/s, 150 deg/s^2; "
+                                      "T1 -500..500 mm, 500 mm/s, 2000 mm/s^2")
+    t = np.linspace(0.0, 1.0, 50)
+    values = np.stack([np.sin(t * k) for k in range(1, 5)], axis=-1)
+    data = {"axes": cell.axes, "title": "t", "limits": redundant_limits(cell),
+            "rows": (("dp", (t, values), (t, values), (t, values)), ("final", (t, values), (t, values), (t, values)))}
+    tall = matplotlib.image.imread(io.BytesIO(render_profiles(data)))
+    assert tall.shape[:2] == (540, 1040)
+    assert np.any(tall[515:530, :, :3] < 0.5)                                         # the limits line
+    plain = matplotlib.image.imread(io.BytesIO(render_profiles({**data, "limits": None})))
+    assert plain.shape[:2] == (520, 1040)
+
+
+def test_the_rounded_trajectory_is_what_its_csv_reads_back_as_t1_in_mm():
+    """Trajectory.rounded() keeps 6 decimals of mm on T1 (1e-9 m), as trajectory.csv writes it; before it kept 6
+    decimals of T1's metres taken as radians, 1.7e-8 m."""
+    import tempfile
+
+    from fiberpost.trajectory import Trajectory, read_trajectory_csv, trajectory_csv
+
+    axes = ("A1", "A2", "E1", "T1")
+    q = np.array([[0.1, 0.2, 0.3, 0.123456789123], [0.2, 0.1, -0.3, -0.3333333333]])
+    rounded = Trajectory(axes, np.array([0.0, 1.0]), np.array([0, 1]), q).rounded()
+    assert rounded.q[0, 3] == pytest.approx(0.123456789, abs=1e-15)
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "trajectory.csv"
+        path.write_text(trajectory_csv(rounded))
+        back = read_trajectory_csv(path, axes)
+    np.testing.assert_allclose(back.q, rounded.q, rtol=0, atol=1e-15)
+
+
+def test_cell_check_gives_the_track_in_mm(tmp_path):
+    run = fiberpost("cell", "check", str(PLANAR))
+    assert run.returncode == 0, run.stderr
+    row = [line for line in run.stdout.splitlines() if line.strip().startswith("T1 ")]
+    assert row == ["  T1       -500.000   500.000  500.00   2000.00    (mm, mm/s, mm/s^2)"]
+    assert "track: T1 carries the robot's base along [1, 0, 0] from [0, 0, 0] mm; grid step 10 mm" in run.stdout
