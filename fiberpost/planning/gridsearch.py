@@ -198,7 +198,7 @@ FULL_GRID_NODES = 20_000
 """Grids of up to this many nodes a layer are searched whole (exact over the grid); larger ones coarse to fine."""
 COARSE_NODES = 3_000
 """The coarse grid of a coarse-to-fine search has up to this many nodes a layer."""
-REFINE_ROUNDS = 3
+REFINE_ROUNDS = 20
 
 
 @dataclass(frozen=True)
