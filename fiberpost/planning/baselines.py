@@ -174,3 +174,51 @@ def dp_path_retimed(raw: CoursePath) -> float | None:
     return built_time(raw)
 
 
+
+
+def held_track(template: CoursePath, steps: np.ndarray, every: int, singularity_margin: float | None,
+               node_filter=None, collision: bool = True) -> float | None:
+    """The best course time with the track held still at one place (every ``every``-th sample of its grid)
+    and the positioner axes free: per place the search over the positioner axes (eq. 15), the fastest place's
+    path smoothed and re-timed; None when no place admits the whole course."""
+    from dataclasses import replace
+
+    from .dp import search
+    from .gridsearch import held_axis_graphs
+    from .smoothing import linear_profile, smooth
+
+    cell, task, layers = template.cell, template.task, template.layers
+    held = len(cell.redundant) - 1                                  # T1, the last redundant axis
+    layer_task = replace(task, frames=task.frames[layers], feed=None)
+    best = None
+    for _, graph in held_axis_graphs(cell, layer_task, steps, held, singularity_margin, node_filter, every):
+        found = search(graph).best
+        if found is not None and (best is None or found.time_s < best.time_s):
+            best = found
+    if best is None:
+        return None
+    dof = cell.robot_dof
+    raw = CoursePath(cell, task, best.posture, linear_profile(task.fraction(layers), best.q[:, dof:]),
+                     best.q[:, :dof], layers, singularity_margin)
+    try:
+        path = smooth(raw, best.q[:, dof:]).path
+    except PlanningError:
+        path = raw
+    return built_time(path, collision)
+
+
+def sequential_axes(graph: LayeredGraph, template: CoursePath, collision: bool = True) -> float | None:
+    """The course time with the redundant axes moved one after the other (every edge moves one of them, the
+    others held: the comparison of Gao et al. 2018): the search over such edges, its path re-timed."""
+    from .dp import search
+    from .gridsearch import axis_aligned
+    from .smoothing import linear_profile
+
+    best = search(axis_aligned(graph)).best
+    if best is None:
+        return None
+    cell, task, layers = template.cell, template.task, template.layers
+    dof = cell.robot_dof
+    raw = CoursePath(cell, task, best.posture, linear_profile(task.fraction(layers), best.q[:, dof:]),
+                     best.q[:, :dof], layers, template.singularity_margin)
+    return built_time(raw, collision)

@@ -135,6 +135,7 @@ class Grid:
     dims: tuple[int, ...]
     origin: np.ndarray
     prove: bool = True          # search until the optimum is proven (False: one pass, a coarse grid's seed)
+    one_at_a_time: bool = False  # edges move one redundant axis only (the axes moved one after the other)
 
     @property
     def size(self) -> int:

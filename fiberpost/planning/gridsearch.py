@@ -108,7 +108,7 @@ def build_grid_graph(cell: Cell, task: Task, steps: np.ndarray, singularity_marg
     )
 
 
-def grid_offsets(weights: np.ndarray, span: np.ndarray, tau: float
+def grid_offsets(weights: np.ndarray, span: np.ndarray, tau: float, one_at_a_time: bool = False
                  ) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
     """Every grid offset delta with ext(delta) = max_a |delta_a| w_a <= tau and |delta_a| <= span_a (the box
     |delta_a| <= half_a), in ascending ext (ties in lexicographic order: deterministic), their ext, the least
@@ -116,6 +116,8 @@ def grid_offsets(weights: np.ndarray, span: np.ndarray, tau: float
     half = np.minimum(np.floor(tau / weights + 1e-9), span).astype(np.int64)
     axes = [np.arange(-h, h + 1) for h in half]
     offsets = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, len(half))
+    if one_at_a_time:         # the edges that move one axis only (a subset: every bound stays valid)
+        offsets = offsets[np.count_nonzero(offsets, axis=-1) <= 1]
     cost = np.max(np.abs(offsets) * weights, axis=-1)
     order = np.lexsort(tuple(offsets[:, a] for a in range(len(half) - 1, -1, -1)) + (cost,))
     left = [(h + 1) * w for h, s, w in zip(half, span, weights) if h < s]
@@ -155,7 +157,7 @@ def solve_grid_posture(graph: LayeredGraph, posture: int, segment_floor: np.ndar
         whole = tuple(grid.dims) == tuple(int(c) for c in grid.count)
         tau = 4.0 * float(np.max(weights)) if whole else float(np.max(span * weights))
     while True:
-        offsets, cost, beyond, half = grid_offsets(weights, span, tau)
+        offsets, cost, beyond, half = grid_offsets(weights, span, tau, grid.one_at_a_time)
         du, dl = np.empty((m, nv)), np.empty((m, nv))
         pred = np.empty((n, m, nv), dtype=np.int64)
         exact_nodes = np.zeros(1, dtype=np.int64)
@@ -249,3 +251,34 @@ def band_origin(graph: LayeredGraph, k: np.ndarray, fine_counts: np.ndarray, fin
     values = graph.grid.values(np.arange(graph.frames), k)                         # (n, r)
     centre = np.round((values - graph.grid.lo) / fine_steps).astype(np.int64)
     return np.clip(centre - band, 0, np.maximum(fine_counts - (2 * band + 1), 0))
+
+
+def held_axis_graphs(cell: Cell, task: Task, steps: np.ndarray, held: int, singularity_margin: float | None,
+                     node_filter: NodeFilter | None, every: int = 1):
+    """For the redundant axis ``held`` (index among the redundant axes) held still at each of its samples
+    (every ``every``-th), the graph over the other axes: a box one sample wide on that axis. Samples where some
+    layer is out of the arm's reach at every value of the other axes (a cheap test of the flange targets)
+    are left out. Yields (sample, graph)."""
+    from ..kinematics import flange_targets, reach_excess
+
+    count = grid_counts(cell, steps)
+    dims = tuple(1 if a == held else int(c) for a, c in enumerate(count))
+    n = len(task.frames)
+    for j in range(1, int(count[held]) - 1, every):            # the range ends are out of the search
+        origin = np.zeros((n, len(count)), dtype=np.int64)
+        origin[:, held] = j
+        grid = Grid(lo=cell.limit_arrays()["min"][cell.robot_dof:].copy(), step=steps, count=count, dims=dims,
+                    origin=origin)
+        values = grid.layer_values(slice(0, n))                                    # (n, m, r)
+        reach = reach_excess(cell, flange_targets(cell, task.frames, values))     # (n, m)
+        if np.any(np.all(reach > 0, axis=1)):
+            continue
+        yield j, build_grid_graph(cell, task, steps, singularity_margin, node_filter, origin, dims)
+
+
+def axis_aligned(graph: LayeredGraph) -> LayeredGraph:
+    """The graph whose edges move one redundant axis at a time (the others held): the axes moved one after
+    the other, the comparison of Gao et al. 2018."""
+    from dataclasses import replace
+
+    return replace(graph, grid=replace(graph.grid, one_at_a_time=True))

@@ -541,7 +541,12 @@ def _plan_course(full_cell: Cell, written: Task, even: SmoothCourse | None, opti
         found_baselines = dict(found["baselines"])
         found_baselines["constant_tcp_speed_s"] = baselines.constant_tcp_speed(chosen)
         found_baselines["dp_path_retimed_s"] = trajectory.duration if method == "dp" else retimed
-        found_baselines = {key: found_baselines[key] for key in _BASELINE_ORDER}
+        order = _BASELINE_ORDER
+        if cell.multi_axis:
+            found_baselines.update(_axes_baselines(cell, dp, raw, options, node_filter))
+            order = _BASELINE_ORDER[:1] + tuple(k for k in _AXES_BASELINES if k in found_baselines) \
+                + _BASELINE_ORDER[1:]
+        found_baselines = {key: found_baselines[key] for key in order}
     timing = dict(dp.timing_s)
     timing.update({"smooth": t2 - t1, "time": t3 - t2})  # "smooth" includes building the best candidates
     return Plan(dp, trajectory, result, chosen, method, degree, variants, found_baselines, deviation, timing,
@@ -556,6 +561,21 @@ def _rows_as_written(trajectory: Trajectory, smoothed: SmoothCourse) -> Trajecto
     return replace(trajectory, task_index=np.where(off, -1, index))
 
 
+def _axes_baselines(cell: Cell, dp: DPPlan, raw: CoursePath, options: PlanOptions,
+                    node_filter: NodeFilter | None) -> dict[str, float | None]:
+    """The baselines of a cell with several redundant axes: the track held at its best place (a cell with a
+    track), the axes moved one after the other."""
+    out: dict[str, float | None] = {}
+    if cell.track is not None:
+        steps = cell.grid_steps(options.step, options.track_step)
+        every = dp.grid_search.factor if dp.grid_search is not None else 1
+        out["held_track_s"] = baselines.held_track(raw, steps, every, options.singularity_margin, node_filter,
+                                                   options.collision)
+    out["sequential_axes_s"] = baselines.sequential_axes(dp.graph, raw, options.collision)
+    return out
+
+
+_AXES_BASELINES = ("held_track_s", "sequential_axes_s")
 _BUILT_CANDIDATES = 3
 _BASELINE_ORDER = ("fixed_positioner_s", "constant_rate_positioner_s", "constant_tcp_speed_s", "dp_path_retimed_s")
 
