@@ -26,7 +26,7 @@ _TABLES: dict[str, set[str]] = {
     "part": {"mount", "cam_frame", "shape", "radius", "length", "mesh", "mesh_units"},
     "planning": {"step_deg", "default_task", "singularity_margin_deg", "shoulder_margin_mm"},
     "process": {"layup_speed_mm_s", "path_tolerance_mm", "orientation_tolerance_deg", "approach_mm"},
-    "controller": {"vendor", "program", "signals", "unit", "tow_outputs", "inputs"},
+    "controller": {"vendor", "program", "signals", "unit", "track_unit", "tow_outputs", "inputs", "external_axes"},
     "head": {"tows", "tow_width_mm", "cut_to_nip_mm", "add_to_nip_mm", "cut_delay_ms", "add_delay_ms",
              "cut_speed_max_mm_s", "cut_window_mm", "min_tow_mm", "lead_out_mm"},
     "heater": {"output", "at_layup_speed"},
@@ -59,6 +59,8 @@ INPUTS = ("positioner_ready",)
 positioner_ready, the drive's readiness, waited for before every synchronized block and watched by an interrupt
 during it."""
 CANOPEN_ONLY_SIGNALS = ("running",)
+EXTERNAL_AXES = 6
+"""The external axes a program addresses: KRL E1..E6 (E6AXIS, $VEL_EXTAX[1..6]), RAPID eax_a..eax_f."""
 _IK_SOLVERS = ("opw", "planar2r")
 POSITIONER_DRIVES = ("controller", "canopen")
 """Who drives the positioner ([positioner] drive): the robot controller (E1 in the programs, as an external axis)
@@ -261,6 +263,16 @@ class Cell:
     def multi_axis(self) -> bool:
         """More than the seed's one redundant axis (a second positioner axis or a track)."""
         return len(self.redundant) > 1
+
+    @property
+    def external_axes(self) -> dict[str, int]:
+        """The controller's external axis number (1..6) of every redundant axis the robot controller drives, in
+        the cell's order: ``[controller] external_axes`` as checked, else 1, 2, ... in the cell's order; a
+        positioner on its own drive (``"canopen"``) is none of them."""
+        given = self.controller.get("external_axes")
+        if given is not None:
+            return dict(given)
+        return {name: k + 1 for k, name in enumerate(controller_axes(self.redundant, self.positioner_drive))}
 
     def linear(self) -> np.ndarray:
         """Per axis, in the cell's order: True for a linear axis (the track: metres), False for a rotary one."""
@@ -485,7 +497,7 @@ def read_cell(path: str | Path, allow_to_fill: bool = False, collect: bool = Fal
          approach=lambda: r.number(process, "process", "approach_mm", 0.0, non_negative=True) / 1000.0,
          orientation_tolerance=lambda: math.radians(
              r.number(process, "process", "orientation_tolerance_deg", 0.1, positive=True)),
-         controller=lambda: _parse_controller(r),
+         controller=lambda: _parse_controller(r, redundant),
          drive=lambda: dict(r.table("drive", required=False)),
          positioner_drive=lambda: _positioner_drive(r, pos),
          collision=lambda: _parse_collision(r),
@@ -821,9 +833,49 @@ def _distinct_signals(r: _Reader, signals: dict[str, Any]) -> None:
         seen[same] = key
 
 
-def _parse_controller(r: _Reader) -> dict[str, Any]:
-    """[controller]: its keys as they are, the process outputs checked against the ones the programs switch."""
+def controller_axes(redundant: tuple[str, ...] | list[str], positioner_drive: str) -> tuple[str, ...]:
+    """The redundant axes the robot controller drives, in the cell's order: all of them, but the positioner's
+    when it is on its own drive (``"canopen"``, a cell of one redundant axis)."""
+    return tuple(a for a in redundant if not (positioner_drive == "canopen" and a.startswith("E")))
+
+
+def _parse_external_axes(r: _Reader, table: Any, redundant: list[str]) -> dict[str, int]:
+    """``[controller] external_axes``: {axis: the controller's external axis number 1..6}, every redundant axis
+    the controller drives once, each on a number of its own; returned in the cell's order."""
+    key = "[controller] external_axes"
+    driven = controller_axes(redundant, _drive_kind(r))
+    example = ", ".join(f"{a} = {k + 1}" for k, a in enumerate(driven)) or "E1 = 1"
+    if not isinstance(table, dict):
+        raise r.fail(key, f"must be a table {{ {example} }} (axis name = the controller's external axis number "
+                          f"1..{EXTERNAL_AXES}), got {table!r}")
+    seen: dict[int, str] = {}
+    for axis, number in table.items():
+        if axis not in driven:
+            if axis in redundant:
+                raise r.fail(f"{key}.{axis}", f"{axis} is on its own drive ([positioner] drive = \"canopen\"), "
+                                              "not an external axis of the robot controller")
+            raise r.fail(f"{key}.{axis}", "unknown axis: the cell's external axes are "
+                                          f"{', '.join(driven) or 'none'}")
+        if isinstance(number, bool) or not isinstance(number, int) or not 1 <= number <= EXTERNAL_AXES:
+            raise r.fail(f"{key}.{axis}", f"must be an external axis number 1..{EXTERNAL_AXES} (KRL E1..E"
+                                          f"{EXTERNAL_AXES}, RAPID eax_a..eax_f), got {number!r}")
+        if number in seen:
+            raise r.fail(f"{key}.{seen[number]} and external_axes.{axis}",
+                         f"both are {number}: each axis needs an external axis of its own")
+        seen[number] = axis
+    missing = [a for a in driven if a not in table]
+    if missing:
+        raise r.fail(f"{key}.{missing[0]}", f"missing: a given map names every external axis of the cell "
+                                            f"({', '.join(driven)}), e.g. {{ {example} }}")
+    return {a: table[a] for a in driven}
+
+
+def _parse_controller(r: _Reader, redundant: list[str]) -> dict[str, Any]:
+    """[controller]: its keys as they are, the process outputs checked against the ones the programs switch,
+    ``external_axes`` checked and in the cell's order."""
     controller = dict(r.table("controller", required=False))
+    if "external_axes" in controller:
+        controller["external_axes"] = _parse_external_axes(r, controller["external_axes"], redundant or ["E1"])
     if "signals" in controller:
         signals = _keyed_table(r, controller, "signals", SIGNALS, "output (the programs switch")
         missing = [k for k in ("feed", "cut") if k not in signals]

@@ -10,19 +10,23 @@ from __future__ import annotations
 import dataclasses
 import re
 
+import numpy as np
+
 from ..cell import Cell
 from ..task import Task
 from ..tows import tow_switches
 from ..trajectory import Trajectory
+from ..units import to_user_array, unit
 from . import krl, rapid
 from .names import program_names
-from .base import PostError, PostOptions
+from .base import AXIS_DECIMALS, TIME_DECIMALS, PostError, PostOptions, program_axes
 
 TARGETS = {"krl": krl, "rapid": rapid}
 VENDOR_TARGETS = {"kuka": "krl", "abb": "rapid"}
 
 __all__ = ["PostError", "PostOptions", "TARGETS", "VENDOR_TARGETS", "check_names", "krl", "post_ply", "post_program",
-           "program_files", "program_process_problems", "rapid", "rapid_ply_problems", "target_for"]
+           "program_axis_problems", "program_files", "program_process_problems", "rapid", "rapid_ply_problems",
+           "read_program", "target_for"]
 
 
 def target_for(cell: Cell, target: str | None = None) -> str:
@@ -58,15 +62,89 @@ def post_program(cell: Cell, traj: Trajectory, target: str | None = None,
     is returned."""
     chosen = target_for(cell, target)
     switching = None if task is None else tow_switches(cell, task, traj)
-    if switching is None and cell.heater is None:
-        return chosen, TARGETS[chosen].emit(cell, traj, options)
-    files = TARGETS[chosen].emit(cell, traj, options, switches=None if switching is None else switching[1])
     name = program_names(cell, options.name, chosen)["program"]
+    if switching is None and cell.heater is None:
+        files = TARGETS[chosen].emit(cell, traj, options)
+        _read_back(cell, [traj], files, chosen, name)
+        return chosen, files
+    files = TARGETS[chosen].emit(cell, traj, options, switches=None if switching is None else switching[1])
+    _read_back(cell, [traj], files, chosen, name)
     problems = program_process_problems(cell, task, traj, files, chosen, name)
     if problems:
         raise PostError(f"the program's triggers would not lay the course as planned: {problems[0]}"
                         + (f" ({len(problems)} problems)" if len(problems) > 1 else ""))
     return chosen, files
+
+
+def read_program(cell: Cell, files: dict[str, str], target: str, name: str):
+    """A program's files read back (:func:`krl.read`, :func:`rapid.read_modules`), every axis of the cell that
+    they give by the controller's external axis numbers of the cell (:attr:`Cell.external_axes`)."""
+    if target == "rapid":
+        return rapid.read_modules(files, name, cell.robot_dof, cell.axes, cell.external_axes)
+    return krl.read(files, name, cell.axes, cell.external_axes)
+
+
+AXIS_TOLERANCE = 0.5 * 10.0 ** -AXIS_DECIMALS + 1e-9
+"""deg (mm for a linear axis): a value read back from a program lies within the printed rounding of the
+trajectory's."""
+TIME_TOLERANCE = 0.5 * 10.0 ** -TIME_DECIMALS + 1e-9
+"""s: a segment's time read back lies within the printed rounding of the trajectory's."""
+
+
+def _axis_label(cell: Cell, axis: str, target: str) -> str:
+    """An axis as the program names it: A1 .. An; an external axis by its slot and the cell's name, KRL
+    ``E2 (T1)``, RAPID ``eax_b (T1)``."""
+    if axis in cell.axes[:cell.robot_dof]:
+        return axis
+    number = cell.external_axes[axis]
+    return f"{f'eax_{rapid.EAX[number - 1]}' if target == 'rapid' else f'E{number}'} ({axis})"
+
+
+def program_axis_problems(cell: Cell, pieces: list[Trajectory], files: dict[str, str], target: str,
+                          name: str) -> list[str]:
+    """What a program, read back from its files, says against the trajectory it was made of: one line per axis
+    whose value at some knot differs from the trajectory's by more than the printed rounding
+    (:data:`AXIS_TOLERANCE`, the worst knot named), per axis the program's points should give and do not (or
+    give and should not: :func:`base.program_axes`), and for segment times beyond :data:`TIME_TOLERANCE`.
+    ``pieces``: the trajectories the program runs in order (a course; a ply's courses and links between them),
+    each starting where the one before ends."""
+    program = read_program(cell, files, target, name)
+    expected = program_axes(cell)
+    if tuple(program.axes) != expected:
+        missing = [a for a in expected if a not in program.axes]
+        extra = [a for a in program.axes if a not in expected]
+        return ([f"the program's points give no {_axis_label(cell, a, target)}" for a in missing]
+                + [f"the program's points give {a}, which the controller does not drive" for a in extra])
+    q = np.concatenate([pieces[0].q] + [p.q[1:] for p in pieces[1:]])
+    h = np.concatenate([np.diff(p.t) for p in pieces])
+    if len(program.q) != len(q):
+        return [f"the program holds {len(program.q)} course points, the trajectory {len(q)} knots"]
+    columns = [cell.axes.index(a) for a in expected]
+    want = to_user_array(cell.axes, q)[:, columns]
+    got = to_user_array(expected, program.q)
+    problems = []
+    for j, axis in enumerate(expected):
+        off = np.abs(got[:, j] - want[:, j])
+        k = int(np.argmax(off))
+        if off[k] > AXIS_TOLERANCE:
+            problems.append(f"{_axis_label(cell, axis, target)} at knot {k + 1} is {got[k, j]:.3f} {unit(axis)} in "
+                            f"the program and {want[k, j]:.{AXIS_DECIMALS + 1}f} in the trajectory (more than the "
+                            f"printed rounding, {0.5 * 10.0 ** -AXIS_DECIMALS:g})")
+    off = np.abs(np.diff(program.t) - h)
+    if off.size and off.max() > TIME_TOLERANCE:
+        k = int(np.argmax(off))
+        problems.append(f"the segment to knot {k + 2} lasts {np.diff(program.t)[k]:.6f} s in the program and "
+                        f"{h[k]:.7f} s in the trajectory")
+    return problems
+
+
+def _read_back(cell: Cell, pieces: list[Trajectory], files: dict[str, str], target: str, name: str) -> None:
+    """The program's files read back and compared with the trajectory (:func:`program_axis_problems`): a
+    template that loses or changes a value is refused before anything is written."""
+    problems = program_axis_problems(cell, pieces, files, target, name)
+    if problems:
+        raise PostError(f"the program does not read back as the trajectory: {problems[0]}"
+                        + (f" ({len(problems)} problems)" if len(problems) > 1 else ""))
 
 
 def program_process_problems(cell: Cell, task: Task | None, traj: Trajectory, files: dict[str, str], target: str,
@@ -90,7 +168,7 @@ def program_process_problems(cell: Cell, task: Task | None, traj: Trajectory, fi
             return problems
         switches = _rapid_switches(rapid.read_switches(text), names["tow_outputs"], problems)
     else:
-        program = krl.read(files, name, cell.axes)
+        program = krl.read(files, name, cell.axes, cell.external_axes)
         if cell.heater is not None:
             problems += _heat_problems(cell, traj, {knot: value for knot, out, value in program.heat
                                                     if out == names["heater"]})
@@ -180,7 +258,16 @@ def post_ply(cell: Cell, courses: list[Trajectory], links: list, target: str | N
     """The target used and the ply's program files: a main calling one part per course, with the linking
     moves (``links[k]``: from course k to k + 1) timed as planned. With the courses' ``tasks`` and tows, each
     course's tow ends are switched by path-related triggers (checked to land within 0.1 mm as printed, and
-    every one of them found in the program's text before it is returned)."""
+    every one of them found in the program's text before it is returned). The program is read back and
+    compared with the courses and links, every axis at every knot (:func:`program_axis_problems`)."""
+    chosen, files = _post_ply(cell, courses, links, target, options, tasks)
+    pieces = [x for k, course in enumerate(courses) for x in ([links[k - 1].trajectory] if k else []) + [course]]
+    _read_back(cell, pieces, files, chosen, program_names(cell, options.name, chosen)["program"])
+    return chosen, files
+
+
+def _post_ply(cell: Cell, courses: list[Trajectory], links: list, target: str | None, options: PostOptions,
+              tasks: list[Task] | None) -> tuple[str, dict[str, str]]:
     chosen = target_for(cell, target)
     switching = None
     if tasks is not None and any(t.tows is not None for t in tasks):
@@ -199,7 +286,7 @@ def post_ply(cell: Cell, courses: list[Trajectory], links: list, target: str | N
     if switching is None:
         return chosen, TARGETS[chosen].emit_ply(cell, courses, links, options)
     files = TARGETS[chosen].emit_ply(cell, courses, links, options, switches=[s[1] for s in switching])
-    program = krl.read(files, program_names(cell, options.name, chosen)["program"], cell.axes)
+    program = krl.read(files, program_names(cell, options.name, chosen)["program"], cell.axes, cell.external_axes)
     expected = sum(len(s[1]) for s in switching)
     if len(program.triggers) != expected:
         raise PostError(f"the ply's program holds {len(program.triggers)} tow triggers and its courses need "

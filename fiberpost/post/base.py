@@ -10,7 +10,6 @@ Everything is checked before any file is written.
 
 from __future__ import annotations
 
-import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,8 +24,9 @@ from ..planning.path import solve_path
 from ..planning.timing import MIN_SEGMENT_S
 from ..resources import templates_dir
 from ..trajectory import Trajectory
+from ..units import to_user_array, unit
 
-AXIS_DECIMALS = 3          # degrees as printed in programs
+AXIS_DECIMALS = 3          # degrees (mm for a linear axis) as printed in programs
 TIME_DECIMALS = 6          # seconds as printed in programs
 
 
@@ -54,9 +54,16 @@ def positioner_in_program(cell: Cell) -> bool:
 
 
 def program_axes(cell: Cell) -> tuple[str, ...]:
-    """The axes a program of the cell prints, in order: A1..An, and E1 when the controller drives the
-    positioner (:func:`positioner_in_program`)."""
-    return cell.axes if positioner_in_program(cell) else cell.axes[:-1]
+    """The axes a program of the cell prints, in the cell's order: A1..An and every redundant axis the
+    controller drives (:attr:`Cell.external_axes`: E1 unless the positioner is on its own drive,
+    :func:`positioner_in_program`; E2, T1)."""
+    return cell.axes[:cell.robot_dof] + tuple(cell.external_axes)
+
+
+def external_slots(cell: Cell) -> tuple[tuple[int, str, int], ...]:
+    """The program's external axes by the controller's number: (number 1..6, axis name, the axis's index in
+    the cell's axes), in the order of the numbers (KRL E1..E6, RAPID eax_a..eax_f)."""
+    return tuple(sorted((number, axis, cell.axes.index(axis)) for axis, number in cell.external_axes.items()))
 
 
 def program_name(cell: Cell, options: PostOptions, target: str) -> str:
@@ -68,11 +75,19 @@ def program_name(cell: Cell, options: PostOptions, target: str) -> str:
 
 @dataclass(frozen=True)
 class ProgramPoint:
-    """One programmed point: its name, axis values as printed (deg) and the time of the segment ending here."""
+    """One programmed point: its name, the value of every axis of the cell (its order) as printed (degrees, mm
+    for a linear axis: units.to_user) and the time of the segment ending here."""
 
     name: str
-    degrees: tuple[float, ...]
+    values: tuple[float, ...]
     seconds: float
+
+
+def printed_point(cell: Cell, name: str, q: np.ndarray, seconds: float) -> ProgramPoint:
+    """The point of axis values q (rad, m) as the programs print them: degrees, mm for a linear axis,
+    :data:`AXIS_DECIMALS` decimals."""
+    return ProgramPoint(name, tuple(round(float(v), AXIS_DECIMALS) + 0.0 for v in to_user_array(cell.axes, q)),
+                        seconds)
 
 
 @dataclass(frozen=True)
@@ -99,7 +114,7 @@ def program_points(cell: Cell, traj: Trajectory, prefix: str, approach_name: str
     h = np.round(np.diff(traj.t), TIME_DECIMALS)
 
     def point(name: str, q: np.ndarray, seconds: float) -> ProgramPoint:
-        return ProgramPoint(name, tuple(round(float(v), AXIS_DECIMALS) + 0.0 for v in np.degrees(q)), seconds)
+        return printed_point(cell, name, q, seconds)
 
     course = tuple(point(f"{prefix}{k + 1}", q, 0.0 if k == 0 else float(h[k - 1])) for k, q in enumerate(traj.q))
     return ProgramPoints(point(approach_name, lifted[0], 0.0), course, point(retract_name, lifted[1], 0.0))
@@ -143,7 +158,7 @@ def end_point(cell: Cell, q: np.ndarray, posture: int, scene=None) -> np.ndarray
     move = np.vstack([straight, scene.edge_samples(straight, q)])
     distance, pairs = scene.distances(move)
     worst = int(np.argmin(distance))
-    raise PostError(f"no clear approach or retract move at the course end {np.degrees(q).round(3).tolist()}: the "
+    raise PostError(f"no clear approach or retract move at the course end {to_user_array(cell.axes, q).round(3).tolist()}: the "
                     f"point {cell.approach * 1000:g} mm along tool -Z or its straight move onto the course collides "
                     f"({pairs[worst]} {gap_text(distance[worst])}, below the clearance {scene.clearance * 1000:g} mm; "
                     "the positioner turned by up to 30 degrees does not clear it either)")
@@ -155,33 +170,40 @@ def lifted_point(cell: Cell, q: np.ndarray, posture: int, distance: float | None
     turns; ``accept`` (axis values (N, axes) -> bool (N,)) may refuse candidates (a collision filter).
 
     The positioner stays where it is when the lifted pose can be reached so;
-    otherwise the nearest q_p within 30 degrees (1-degree steps) that reaches it.
+    otherwise the nearest q_p within 30 degrees (1-degree steps) that reaches it
+    (on a cell of several redundant axes: E1's, E2 and the track staying where
+    they are).
     ``tilts`` (3x3 rotations in the tool frame) are tried after the untilted
     tool, in order, when no untilted pose is reachable and accepted.
     """
     lift = cell.approach if distance is None else distance
     frame = reached_frames(cell, q[None])
     frame[:, :3, 3] += lift * frame[:, :3, 2]
-    q_p = q[-1] + _Q_P_SEARCH
+    dof = cell.robot_dof
+    if cell.multi_axis:         # E1 searched, the other redundant axes (E2, the track) where they are
+        q_p = np.repeat(q[None, dof:], len(_Q_P_SEARCH), axis=0)
+        q_p[:, 0] += _Q_P_SEARCH
+    else:
+        q_p = q[-1] + _Q_P_SEARCH
     frames = []
     for tilt in (np.eye(3), *tilts):
         tilted = frame.copy()
         tilted[:, :3, :3] = frame[:, :3, :3] @ tilt
         frames.append(np.repeat(tilted, len(q_p), axis=0))
     frames = np.concatenate(frames)
-    q_p = np.tile(q_p, 1 + len(tilts))
+    q_p = np.tile(q_p, (1 + len(tilts),) + (1,) * (q_p.ndim - 1))
     # The task frame is fixed to the part: turning the positioner turns it with the part.
-    sol = solve_path(cell, frames, q_p, posture, np.repeat(q[None, :-1], len(q_p), axis=0), singularity_margin=0.0)
+    sol = solve_path(cell, frames, q_p, posture, np.repeat(q[None, :dof], len(q_p), axis=0), singularity_margin=0.0)
     ok = np.flatnonzero(sol.ok)
     where = f"(posture {posture}, q_p within 30 degrees{', tool tilted' if tilts else ''})"
     if accept is not None and ok.size:
         ok = ok[accept(sol.q[ok])]
         if ok.size == 0:
             raise PostError(f"no approach or retract point {lift * 1000:.1f} mm along tool -Z from "
-                            f"{np.degrees(q).round(3).tolist()} is clear of collisions {where}")
+                            f"{to_user_array(cell.axes, q).round(3).tolist()} is clear of collisions {where}")
     if ok.size == 0:
         raise PostError(f"no approach or retract point {lift * 1000:.1f} mm along tool -Z from "
-                        f"{np.degrees(q).round(3).tolist()} inside the limits {where}")
+                        f"{to_user_array(cell.axes, q).round(3).tolist()} inside the limits {where}")
     return sol.q[ok[0]]
 
 
@@ -189,18 +211,18 @@ def check_points(cell: Cell, points: ProgramPoints, traj: Trajectory) -> None:
     """Every printed value finite and inside the limits; every course segment's printed time equal to the
     trajectory's and its implied velocity (displacement / time) inside the limits."""
     lim = cell.limit_arrays()
-    lo, hi = np.degrees(lim["min"]), np.degrees(lim["max"])
+    lo, hi = to_user_array(cell.axes, lim["min"]), to_user_array(cell.axes, lim["max"])
     for p in (points.approach, *points.course, points.retract):
-        values = np.array(p.degrees)
+        values = np.array(p.values)
         if not np.all(np.isfinite(values)):
             raise PostError(f"point {p.name}: a value is not finite")
         bad = np.flatnonzero((values < lo - 1e-9) | (values > hi + 1e-9))
         if bad.size:
             j = int(bad[0])
-            raise PostError(f"point {p.name}: {cell.axes[j]} = {values[j]:.3f} deg is outside "
+            raise PostError(f"point {p.name}: {cell.axes[j]} = {values[j]:.3f} {unit(cell.axes[j])} is outside "
                             f"[{lo[j]:g}, {hi[j]:g}]")
     planned = np.diff(traj.t)
-    course = np.array([p.degrees for p in points.course])
+    course = np.array([p.values for p in points.course])
     seconds = np.array([p.seconds for p in points.course[1:]])
     if np.any(seconds <= 0) or np.any(np.abs(seconds - planned) > 1e-6):
         k = int(np.argmax(np.abs(seconds - planned)))
@@ -212,11 +234,12 @@ def check_points(cell: Cell, points: ProgramPoints, traj: Trajectory) -> None:
                         f"one interpolation cycle of the controller ({MIN_SEGMENT_S * 1000:g} ms); fiberpost plans "
                         "no shorter segment, so the trajectory was not planned by it or was edited")
     implied = np.abs(np.diff(course, axis=0)) / seconds[:, None]
-    ratio = implied / np.degrees(lim["velocity"])
+    velocity = to_user_array(cell.axes, lim["velocity"])
+    ratio = implied / velocity
     if np.any(ratio > 1.0):
         k, j = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
         raise PostError(f"segment {k + 1} ({points.course[k + 1].name}): {cell.axes[j]} would move at "
-                        f"{implied[k, j]:.2f} deg/s, above its limit {math.degrees(lim['velocity'][j]):.2f}")
+                        f"{implied[k, j]:.2f} {unit(cell.axes[j], 1)}, above its limit {velocity[j]:.2f}")
 
 
 def check_files(files: dict[str, str], max_lines: int | None, max_bytes: int | None = None,
@@ -445,7 +468,7 @@ def ply_parts(cell: Cell, courses: list[Trajectory], links: list, prefix: str, c
     scene = _scene(cell, collision)
 
     def point(name: str, q: np.ndarray, seconds: float) -> ProgramPoint:
-        return ProgramPoint(name, tuple(round(float(v), AXIS_DECIMALS) + 0.0 for v in np.degrees(q)), seconds)
+        return printed_point(cell, name, q, seconds)
 
     def timed(traj: Trajectory, stem: str) -> tuple[ProgramPoint, ...]:
         h = np.round(np.diff(traj.t), TIME_DECIMALS)

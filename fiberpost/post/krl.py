@@ -13,6 +13,7 @@ generators write it: so every timed segment lies between START and END.
 
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass
 
@@ -22,9 +23,10 @@ from .. import __version__
 from ..cell import Cell
 from ..geometry import matrix_to_euler_zyx
 from ..trajectory import Trajectory
+from ..units import is_linear
 from .names import program_names
 from .base import (PostError, PostOptions, ProgramPoint, Templates, check_files, check_points, pack_units,
-                   part_names, part_views, ply_parts, positioner_in_program, program_axes, program_points,
+                   external_slots, part_names, part_views, ply_parts, positioner_in_program, program_points,
                    program_units, split_ply_parts)
 
 MAX_LINES = None
@@ -47,10 +49,12 @@ COURSE_FLAG = "FP_COURSE_ON"
 makes signals.running of it (:func:`sps_lines`), declared in $CONFIG.DAT."""
 
 
-def e6axis(point: ProgramPoint, axes: tuple[str, ...]) -> str:
-    """The point's E6AXIS (or AXIS) aggregate over ``axes`` (:func:`base.program_axes`: without E1 for a
-    positioner on its own drive), 3 decimals of a degree."""
-    return "{" + ", ".join(f"{a} {v:.3f}" for a, v in zip(axes, point.degrees)) + "}"
+def e6axis(point: ProgramPoint, cell: Cell) -> str:
+    """The point's E6AXIS (or AXIS) aggregate: A1..An, then the external axes E1..E6 the controller drives by
+    their numbers (:attr:`Cell.external_axes`: none for a positioner on its own drive), 3 decimals of a degree
+    (of a mm for a linear axis: KRL takes linear external axes in mm)."""
+    robot = [f"{a} {v:.3f}" for a, v in zip(cell.axes[:cell.robot_dof], point.values)]
+    return "{" + ", ".join(robot + [f"E{n} {point.values[j]:.3f}" for n, _, j in external_slots(cell)]) + "}"
 
 
 def emit(cell: Cell, traj: Trajectory, options: PostOptions = PostOptions(), switches: tuple | None = None
@@ -69,7 +73,7 @@ def emit(cell: Cell, traj: Trajectory, options: PostOptions = PostOptions(), swi
     heat = _heat(cell, traj, "XP")
 
     def view(p: ProgramPoint) -> dict:
-        literal = e6axis(p, program_axes(cell))
+        literal = e6axis(p, cell)
         return {"name": p.name, "e6axis": literal, "seconds": p.seconds,
                 "ref": literal if options.inline_points else p.name, "triggers": triggers.get(p.name, []),
                 "heat": heat.get(p.name)}
@@ -136,13 +140,25 @@ def _frame(t: np.ndarray) -> str:
 def _setup(cell: Cell) -> dict:
     """What the header sets from the cell: the tool frame ($TOOL, flange -> TCP) and its load ($LOAD: mass,
     centre of gravity with axes along the flange's, principal moments of inertia)."""
+    slots = external_slots(cell)
     cog = np.eye(4)
     cog[:3, 3] = cell.tool_cog
     jx, jy, jz = cell.tool_inertia
     return {"tool": {"frame": _frame(cell.tcp),
                      "load": f"{{M {cell.tool_mass:.3f}, CM {_frame(cog)}, J {{X {jx:.6f}, Y {jy:.6f}, Z {jz:.6f}}}}}"},
-            "robot_axes": cell.robot_dof, "external_axes": positioner_in_program(cell),
-            "axis_type": "E6AXIS" if positioner_in_program(cell) else "AXIS"}
+            "robot_axes": cell.robot_dof, "external_axes": bool(slots),
+            "external_numbers": [n for n, _, _ in slots], "axes_note": _axes_note(cell, slots),
+            "axis_type": "E6AXIS" if slots else "AXIS"}
+
+
+def _axes_note(cell: Cell, slots: tuple) -> str:
+    """What the points hold, for the program's comment: "degrees (A1..A6, E1)" on a cell of one external
+    axis E1, else each external axis with the cell's axis it carries, the linear ones' unit said."""
+    if [(n, a) for n, a, _ in slots] == [(1, "E1")]:
+        return "degrees (A1..A6, E1)"
+    linear = [a for _, a, _ in slots if is_linear(a)]
+    carried = "".join(f", E{n} = {a}" for n, a, _ in slots)
+    return (f"degrees{''.join(f', {a} in mm' for a in linear)} (A1..A{cell.robot_dof}{carried})")
 
 
 def _guards(cell: Cell, checked: dict) -> dict | None:
@@ -252,7 +268,7 @@ def emit_ply(cell: Cell, courses: list[Trajectory], links: list, options: PostOp
     def view(p: ProgramPoint | None) -> dict | None:
         if p is None:
             return None
-        literal = e6axis(p, program_axes(cell))
+        literal = e6axis(p, cell)
         return {"name": p.name, "e6axis": literal, "seconds": p.seconds,
                 "ref": literal if options.inline_points else p.name, "triggers": triggers.get(p.name, []),
                 "heat": heat.get(p.name)}
@@ -341,9 +357,9 @@ _TRIGGER = re.compile(r"^\s*TRIGGER\s+WHEN\s+PATH\s*=\s*([-+0-9.eE]+)\s*(ONSTART
 
 @dataclass(frozen=True)
 class KrlProgram:
-    """What a KRL program says: the course knots (t from the TIME_BLOCK parts, axis values in radians: the
-    axes the program prints, without E1 for a positioner on its own drive), the approach and retract points and
-    the blocks' total time."""
+    """What a KRL program says: the course knots (t from the TIME_BLOCK parts, axis values in radians and
+    metres: the axes the program prints, :attr:`axes`, without E1 for a positioner on its own drive), the
+    approach and retract points and the blocks' total time."""
 
     t: np.ndarray
     q: np.ndarray
@@ -356,23 +372,47 @@ class KrlProgram:
     """The heater's commands: (knot the segment starts at, analog output, value)."""
     sync: tuple[tuple[int, int], ...] = ()
     """The sync output's triggers (a positioner on its own drive): (knot the segment starts at, output)."""
+    axes: tuple[str, ...] = ()
+    """The cell's axes the points give, the columns of q (the robot's, and the external axes a point holds)."""
 
 
-def _parse_e6axis(text: str, axes: tuple[str, ...]) -> np.ndarray:
-    """The values (rad) of those of ``axes`` the aggregate gives: an AXIS point of a program whose positioner is
-    on its own drive has no E1."""
-    fields = dict(item.split() for item in _E6AXIS.match(text.strip()).group(1).split(","))
-    return np.radians([float(fields[a]) for a in axes if a in fields])
+def default_external(axes: tuple[str, ...]) -> dict[str, int]:
+    """The external axis numbers of a cell's ``axes`` without a ``[controller] external_axes``: every axis after
+    the robot's A1..An, 1, 2, ... in order (:attr:`Cell.external_axes`)."""
+    return {a: k + 1 for k, a in enumerate(a for a in axes if not re.fullmatch(r"A\d+", a))}
+
+
+def _components(axes: tuple[str, ...], external: dict[str, int] | None) -> list[tuple[str, str]]:
+    """(the point component, the cell's axis) of every axis in ``axes`` order: A1..An as named, the external
+    axes as E<number> (``external``, default :func:`default_external`); axes without a number are not read."""
+    external = default_external(axes) if external is None else external
+    return [(a, a) if re.fullmatch(r"A\d+", a) else (f"E{external[a]}", a) for a in axes
+            if re.fullmatch(r"A\d+", a) or a in external]
+
+
+def _parse_e6axis(text: str, components: list[tuple[str, str]]) -> tuple[tuple[str, ...], np.ndarray]:
+    """The axes the aggregate gives and their values (rad, m for a linear axis from mm), in ``components``
+    order: an AXIS point of a program whose positioner is on its own drive has no E1."""
+    fields = {}
+    for item in _E6AXIS.match(text.strip()).group(1).split(","):
+        key, value = item.split()
+        fields[key.upper()] = float(value)
+    given = [(c, a) for c, a in components if c in fields]
+    return (tuple(a for _, a in given),
+            np.array([fields[c] / 1000.0 if is_linear(a) else math.radians(fields[c]) for c, a in given]))
 
 
 _RESUME = "; where the previous program ends"
 _CALL = re.compile(r"^\s*(\w+)\(\)\s*$", re.MULTILINE)
 
 
-def read(files: dict[str, str], name: str, axes: tuple[str, ...]) -> KrlProgram:
+def read(files: dict[str, str], name: str, axes: tuple[str, ...], external: dict[str, int] | None = None
+         ) -> KrlProgram:
     """Parse a program written by :func:`emit` or :func:`emit_ply` back, parts in the order the main program
     calls them; a ply split into programs ``NAME_1``, ``NAME_2``, ... is read as one, in that order. The axis
-    values are those of ``axes`` the points give (all of them, or the robot's only when no point has E1).
+    values are those of the cell's ``axes`` the points give, in that order (all of them, or the robot's only
+    when no point has an external axis); ``external`` (:attr:`Cell.external_axes`, default
+    :func:`default_external`) says which of E1..E6 carries which axis, a linear one in mm.
 
     A block's SPTPs before its ``TIME_BLOCK START`` move to where the robot stands (the block's start): no
     course knot; each knot after it takes its time from the ``TIME_BLOCK PART`` that follows it."""
@@ -389,6 +429,7 @@ def read(files: dict[str, str], name: str, axes: tuple[str, ...]) -> KrlProgram:
         calls = [c for c in _CALL.findall(main) if f"{c}.src" in files]
         sources += ([(files[f"{c}.src"], files.get(f"{c}.dat", "")) for c in calls]
                     or [(main, files.get(f"{main_name}.dat", ""))])
+    components = _components(axes, external)
     moves, blocks, total = [], [], 0.0
     triggers, pending, heat, heat_pending, sync, sync_pending = [], [], [], [], [], []
     for src, dat in sources:
@@ -432,16 +473,27 @@ def read(files: dict[str, str], name: str, axes: tuple[str, ...]) -> KrlProgram:
                 literal = ref if ref.startswith("{") else declared.get(ref.upper())
                 if literal is None:
                     raise PostError(f"point {ref} is used but not declared in the .dat")
-                (moves if block is None else block).append([_parse_e6axis(literal, axes), None])
+                (moves if block is None else block).append([_parse_e6axis(literal, components), None])
             elif (m := _PART.match(line)) is not None and block:
                 block[-1][1] = float(m.group(1))
             elif (m := _END.match(line)) is not None:
                 total += float(m.group(1))
     if len(moves) != 3 or not blocks or any(p[1] is None for b in blocks for p in b):
         raise PostError("not a fiberpost KRL course program (approach, start, spline blocks, retract)")
-    if len({len(p[0]) for p in moves + [p for b in blocks for p in b]}) != 1:
-        raise PostError("the program's points do not all give the same axes (some with E1, some without)")
+    given = {p[0][0] for p in moves + [p for b in blocks for p in b]}
+    if len(given) != 1:
+        first, other = sorted(given, key=len)[-1], sorted(given, key=len)[0]
+        missing = [a for a in first if a not in other]
+        raise PostError("the program's points do not all give the same axes (some without "
+                        f"{', '.join(_component_name(a, components) for a in missing) or 'some axis'})")
     course = [p for b in blocks for p in b]
     t = np.concatenate([[0.0], np.cumsum([p[1] for p in course])])
-    q = np.array([moves[1][0]] + [p[0] for p in course])
-    return KrlProgram(t, q, moves[0][0], moves[2][0], total, tuple(triggers), tuple(heat), tuple(sync))
+    q = np.array([moves[1][0][1]] + [p[0][1] for p in course])
+    return KrlProgram(t, q, moves[0][0][1], moves[2][0][1], total, tuple(triggers), tuple(heat), tuple(sync),
+                      given.pop())
+
+
+def _component_name(axis: str, components: list[tuple[str, str]]) -> str:
+    """An axis as a point names it: ``A1``, or ``E2 (T1)`` for an external axis carrying the cell's T1."""
+    component = dict((a, c) for c, a in components)[axis]
+    return axis if component == axis else f"{component} ({axis})"

@@ -135,10 +135,16 @@ def krl_output(key: str, value: object, source: str) -> int:
     return value
 
 
+TRACK_UNIT = "TRACK1"
+"""RAPID: the track's mechanical unit when ``[controller] track_unit`` is not given (the positioner's: ``unit``,
+default STN1); each must be the name the controller's configuration gives the unit."""
+
+
 def program_names(cell, name: str | None, target: str, tows: bool = False) -> dict:
     """Every name of the cell and the options that the target's programs print, checked before anything is
     rendered: ``program`` (``--name``, else ``[controller] program``, else the cell's name in capitals with
-    ``-`` as ``_``), ``cell`` (printed in comments), ``signals`` ({key: output}) and, for RAPID, ``unit``."""
+    ``-`` as ``_``), ``cell`` (printed in comments), ``signals`` ({key: output}) and, for RAPID, ``unit`` (the
+    positioner's mechanical unit) and, on a cell with a track, ``track_unit``."""
     where = f"{cell.path}: " if getattr(cell, "path", None) else ""
     if name is not None:
         program = identifier(name, target, "--name")
@@ -216,4 +222,10 @@ def program_names(cell, name: str | None, target: str, tows: bool = False) -> di
         if value.upper() == program.upper() or re.fullmatch(rf"{re.escape(program)}_\d+(_run)?", value, re.I):
             raise IllegalName(f"{key} = {value!r} is the name of the program's module or routine")
     out["unit"] = identifier(cell.controller.get("unit", "STN1"), target, f"{where}[controller] unit")
+    if getattr(cell, "track", None) is not None:
+        out["track_unit"] = identifier(cell.controller.get("track_unit", TRACK_UNIT), target,
+                                       f"{where}[controller] track_unit")
+        if out["track_unit"].upper() == out["unit"].upper():
+            raise IllegalName(f"{where}[controller] track_unit = {out['track_unit']!r} is also [controller] unit "
+                              "(the positioner's): the track is a mechanical unit of its own")
     return out

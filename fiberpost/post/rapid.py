@@ -39,11 +39,12 @@ from .. import __version__
 from ..cell import Cell
 from ..kinematics import forward
 from ..trajectory import Trajectory
+from ..units import is_linear
 from .krl import HEAT_DECIMALS, heater_commands
 from .names import IllegalName, program_names
-from .base import (PostError, PostOptions, ProgramPoint, Templates, check_files, check_points, pack_units,
-                   part_names, part_views, ply_parts, positioner_in_program, program_points, program_units,
-                   split_moving, split_ply_parts)
+from .base import (PostError, PostOptions, ProgramPoint, Templates, check_files, check_points, external_slots,
+                   pack_units, part_names, part_views, ply_parts, positioner_in_program, program_points,
+                   program_units, split_moving, split_ply_parts)
 
 MAX_LINES = 5000
 """Per module. ABB documents no line limit (RAPID checks program memory when a module is loaded: ERR_PRGMEMFULL);
@@ -77,14 +78,21 @@ UNUSED = "9E9"
 """An external axis the controller does not move (ABB: unused axes of a jointtarget or robtarget hold 9E9)."""
 
 
-def _external(point: ProgramPoint, dof: int, positioner: bool) -> str:
-    """eax_a .. eax_f: the positioner in eax_a when the controller drives it, else every one unused."""
-    return ", ".join(([f"{point.degrees[dof]:.3f}"] if positioner else [UNUSED]) + [UNUSED] * 5)
+EAX = "abcdef"
+"""The external axes of a jointtarget or robtarget, eax_a .. eax_f: the controller's external axis 1 .. 6."""
 
 
-def jointtarget(point: ProgramPoint, dof: int, positioner: bool = True) -> str:
-    robot = ", ".join(f"{v:.3f}" for v in point.degrees[:dof])
-    return f"[[{robot}], [{_external(point, dof, positioner)}]]"
+def _external(point: ProgramPoint, cell: Cell) -> str:
+    """eax_a .. eax_f: each external axis the controller drives at its number (:attr:`Cell.external_axes`;
+    degrees, mm for a linear axis: RAPID takes linear external axes in mm), 9E9 in the others (all of them
+    for a positioner on its own drive)."""
+    slots = {n: j for n, _, j in external_slots(cell)}
+    return ", ".join(f"{point.values[slots[n]]:.3f}" if n in slots else UNUSED for n in range(1, len(EAX) + 1))
+
+
+def jointtarget(point: ProgramPoint, cell: Cell) -> str:
+    robot = ", ".join(f"{v:.3f}" for v in point.values[:cell.robot_dof])
+    return f"[[{robot}], [{_external(point, cell)}]]"
 
 
 def _quaternion(rot: np.ndarray) -> tuple[float, float, float, float]:
@@ -141,12 +149,17 @@ def _printed(value: float, decimals: int) -> str:
 def robtarget(cell: Cell, point: ProgramPoint, dof: int) -> str:
     """The robtarget of a point: the TCP (``[tool] tcp``, the tooldata) by the cell's forward kinematics of
     the axis values as printed, in the robot's base frame (mm, 3 decimals; quaternion w, x, y, z, 6
-    decimals), :func:`confdata`, the positioner in eax_a (9E9 when it is on its own drive)."""
-    tcp = forward(cell, np.radians(point.degrees[:dof])) @ cell.tcp
+    decimals), :func:`confdata`, the external axes as in the jointtarget (:func:`_external`). On a track, the
+    base frame where the track stands at 0: the track's unit moves the robot's base frame, and the
+    robtarget's position is where the track at its value carries the TCP."""
+    tcp = forward(cell, np.radians(point.values[:dof])) @ cell.tcp
+    if cell.track is not None:
+        carried = np.asarray(point.values[cell.axes.index(cell.track.name)]) / 1000.0 * cell.track.direction
+        tcp[:3, 3] += cell.robot_base[:3, :3].T @ carried
     trans = ", ".join(_printed(v, 3) for v in tcp[:3, 3] * 1000.0)
     rot = ", ".join(_printed(v, 6) for v in _quaternion(tcp[:3, :3]))
-    conf = ", ".join(str(v) for v in confdata(cell, point.degrees))
-    return f"[[{trans}], [{rot}], [{conf}], [{_external(point, dof, positioner_in_program(cell))}]]"
+    conf = ", ".join(str(v) for v in confdata(cell, point.values))
+    return f"[[{trans}], [{rot}], [{conf}], [{_external(point, cell)}]]"
 
 
 def _tow_group(cell: Cell, checked: dict) -> str:
@@ -164,7 +177,8 @@ def _tow_group(cell: Cell, checked: dict) -> str:
 def _not_own(output: str, checked: dict, source: str) -> None:
     """An output name that is none of the names the RAPID program gives its own things (program, unit,
     triggdata trigK and trigH, robtargets jPnT and jCkPnT)."""
-    if output.upper() in (checked["program"].upper(), checked["unit"].upper()) or re.fullmatch(
+    own = (checked["program"], checked["unit"], checked.get("track_unit", checked["unit"]))
+    if output.upper() in {n.upper() for n in own} or re.fullmatch(
             rf"{TRIGGDATA}(\d+|H|S)|j(C\d+)?P\d+{ROBTARGET_SUFFIX}", output, re.IGNORECASE):
         raise IllegalName(f"{source} = {output!r} is a name the RAPID program uses for something else")
 
@@ -226,7 +240,7 @@ def _heat(cell: Cell, traj: Trajectory) -> np.ndarray | None:
 def _triggered_view(cell: Cell, p: ProgramPoint, dof: int, on: list[dict] | None) -> dict:
     """A point's view; with triggers ``on`` the move to it (which lays the segment ending there) is a TriggJ
     to its robtarget naming them."""
-    out = {"name": p.name, "jointtarget": jointtarget(p, dof, positioner_in_program(cell)), "seconds": p.seconds}
+    out = {"name": p.name, "jointtarget": jointtarget(p, cell), "seconds": p.seconds}
     if on:
         out.update(robtarget_name=f"{p.name}{ROBTARGET_SUFFIX}", robtarget=robtarget(cell, p, dof), triggers=on,
                    trigger_args=" ".join([on[0]["name"]] + [f"\\T{k}:={t['name']}"
@@ -276,7 +290,7 @@ def _common(cell: Cell, names: dict, tows: bool = False) -> dict:
     }
     return {
         "cell": names["cell"], "generator": f"fiberpost {__version__}", "unit": unit, "tool": tool,
-        "external_axes": positioner_in_program(cell),
+        "external_axes": bool(cell.external_axes), **_units(cell, names),
         "sync": signals.get("sync"),
         "at_start": [(o, 1) for o in (compaction, feed) if o is not None],
         "at_end": [(o, v) for o, v in ((cut, 1), (feed, 0), (compaction, 0)) if o is not None],
@@ -286,6 +300,25 @@ def _common(cell: Cell, names: dict, tows: bool = False) -> dict:
     } | ({"at_start": [(compaction, 1)] if compaction is not None else [],
           "at_end": [(compaction, 0)] if compaction is not None else [], "after_retract": [],
           "tows_off": names["tow_outputs"]} if tows else {})
+
+
+def _units(cell: Cell, names: dict) -> dict:
+    """The mechanical units the program activates (``mechanical_units``, ActUnit in this order, DeactUnit in the reverse):
+    the positioner's (``[controller] unit``) when the controller drives it, the track's (``[controller]
+    track_unit``), in the order of their first external axis; and ``axes_note``, the module's comment on what
+    the jointtargets' external axes hold."""
+    slots = external_slots(cell)
+    units: dict[str, list[tuple[int, str]]] = {}
+    for number, axis, _ in slots:
+        is_track = cell.track is not None and axis == cell.track.name
+        units.setdefault(names["track_unit"] if is_track else names["unit"], []).append((number, axis))
+    notes = []
+    for unit, axes in units.items():
+        what = "track" if cell.track is not None and axes[0][1] == cell.track.name else "positioner"
+        where = (f"external axis eax_{EAX[axes[0][0] - 1]}" if len(axes) == 1
+                 else ", ".join(f"{a} in eax_{EAX[n - 1]}" for n, a in axes))
+        notes.append(f"the {what} is mechanical unit {unit}, {where}" + (", in mm" if is_linear(axes[0][1]) else ""))
+    return {"mechanical_units": list(units), "axes_note": "; ".join(notes)}
 
 
 def _guards(cell: Cell, names: dict) -> dict | None:
@@ -481,8 +514,8 @@ class RapidHeat:
 
 @dataclass(frozen=True)
 class RapidProgram:
-    """What a RAPID module says: course knots (t from the \\T times, radians), approach and retract points; the
-    tow switchings and the triggered moves' robtargets (by name)."""
+    """What a RAPID module says: course knots (t from the \\T times, radians and metres: :attr:`axes`), approach
+    and retract points; the tow switchings and the triggered moves' robtargets (by name)."""
 
     t: np.ndarray
     q: np.ndarray
@@ -491,15 +524,19 @@ class RapidProgram:
     switches: tuple[RapidSwitch, ...] = ()
     robtargets: dict[str, RapidTarget] = field(default_factory=dict)
     heat: tuple[RapidHeat, ...] = ()
+    axes: tuple[str, ...] = ()
+    """The cell's axes the jointtargets give, the columns of q (the robot's, and the external axes not 9E9)."""
 
 
 _CALL = re.compile(r"^\s*(\w+)\s*;\s*$", re.MULTILINE)
 _UNUSED_VALUE = 9e8        # 9E9 as read; no axis value comes near it
 
 
-def read_modules(files: dict[str, str], name: str, dof: int) -> RapidProgram:
-    """Parse the modules written by :func:`emit` back, parts in the order the main module calls them."""
-    return read(module_text(files, name), dof)
+def read_modules(files: dict[str, str], name: str, dof: int, axes: tuple[str, ...] | None = None,
+                 external: dict[str, int] | None = None) -> RapidProgram:
+    """Parse the modules written by :func:`emit` back, parts in the order the main module calls them
+    (``axes``, ``external``: as for :func:`read`)."""
+    return read(module_text(files, name), dof, axes, external)
 
 
 def read_robtargets(mod: str) -> dict[str, RapidTarget]:
@@ -566,17 +603,29 @@ def module_text(files: dict[str, str], name: str) -> str:
     return "\n".join(files[f"{m}.mod"] for m in modules) if modules else main
 
 
-def read(mod: str, dof: int) -> RapidProgram:
+def read(mod: str, dof: int, axes: tuple[str, ...] | None = None, external: dict[str, int] | None = None
+         ) -> RapidProgram:
     """Parse module text written by :func:`emit` back (the round trip of the tests); a TriggJ move's knot is
-    the jointtarget of its robtarget's name without the suffix (jPnT -> jPn). Axis values: rax_1 .. rax_dof and
-    eax_a; the robot's only when eax_a is 9E9 (a positioner on its own drive)."""
-    targets = {}
+    the jointtarget of its robtarget's name without the suffix (jPnT -> jPn). Axis values: rax_1 .. rax_dof,
+    then the external axes of the cell's ``axes`` (default A1..A<dof>, E1) that are not 9E9, in the cell's
+    order, each from eax_a .. eax_f by its number in ``external`` (:attr:`Cell.external_axes`, default 1, 2,
+    ... in order), a linear one from mm; the robot's only when they are 9E9 (a positioner on its own
+    drive)."""
+    axes = tuple(f"A{i + 1}" for i in range(dof)) + ("E1",) if axes is None else tuple(axes)
+    external = ({a: k + 1 for k, a in enumerate(axes[dof:])} if external is None else external)
+    slots = [(a, external[a] - 1) for a in axes[dof:] if a in external]
+    targets, given = {}, {}
     for m in _TARGET.finditer(mod):
         robot = [float(v) for v in m.group(2).split(",")]
-        eax_a = float(m.group(3).split(",")[0])
-        targets[m.group(1)] = np.radians(robot[:dof] + ([] if eax_a >= _UNUSED_VALUE else [eax_a]))
-    if len({len(v) for v in targets.values()}) > 1:
-        raise PostError("the module's jointtargets do not all give the positioner (eax_a): some hold 9E9")
+        eax = [float(v) for v in m.group(3).split(",")]
+        held = [(a, eax[k]) for a, k in slots if k < len(eax) and eax[k] < _UNUSED_VALUE]
+        given[m.group(1)] = tuple(axes[:dof]) + tuple(a for a, _ in held)
+        targets[m.group(1)] = np.array(list(np.radians(robot[:dof]))
+                                       + [v / 1000.0 if is_linear(a) else math.radians(v) for a, v in held])
+    if len(set(given.values())) > 1:
+        full, short = max(given.values(), key=len), min(given.values(), key=len)
+        missing = ", ".join(f"eax_{EAX[external[a] - 1]} ({a})" for a in full if a not in short)
+        raise PostError(f"the module's jointtargets do not all give the external axes: some hold 9E9 in {missing}")
     moves = [(m.group(2) if m.group(1) == "MoveAbsJ" else m.group(2).removesuffix(ROBTARGET_SUFFIX),
               None if m.group(4) is None else float(m.group(4))) for m in _MOVE.finditer(mod)]
     timed = [(n, t) for n, t in moves if t is not None]
@@ -586,4 +635,4 @@ def read(mod: str, dof: int) -> RapidProgram:
     t = np.concatenate([[0.0], np.cumsum([t for _, t in timed])])
     q = np.array([targets[untimed[1]]] + [targets[n] for n, _ in timed])
     return RapidProgram(t, q, targets[untimed[0]], targets[untimed[2]], read_switches(mod), read_robtargets(mod),
-                        read_heat(mod))
+                        read_heat(mod), given[untimed[0]])
