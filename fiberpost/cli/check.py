@@ -13,15 +13,14 @@ from .common import _Command, _budgeted, _clearance, _load_laid, _placing, _with
 
 
 def _program_problems(cell, task, traj, folder: Path, name: str | None) -> list[str]:
-    """The tow ends and heater commands as a program's triggers give them
-    (:func:`fiberpost.post.program_process_problems`): a KRL program (NAME.src) or a RAPID one (NAME.mod)."""
-    from ..post import program_process_problems
+    """A program (KRL NAME.src or RAPID NAME.mod) against the trajectory: every axis the cell's controller
+    drives at every knot and the segment times as read back (:func:`fiberpost.post.program_axis_problems`),
+    then the tow ends and heater commands as its triggers give them
+    (:func:`fiberpost.post.program_process_problems`)."""
+    from ..post import PostError, program_axis_problems, program_process_problems
     from ..post.names import program_names
     from ..textfile import read_text
 
-    if task.tows is None and cell.heater is None:
-        raise FiberpostError(f"{task.path or task.name}: the course has no tows and the cell no [heater]: --program "
-                             "checks a program's tow and heater triggers")
     if not folder.is_dir():
         raise FiberpostError(f"{folder}: program folder not found")
     files = {p.name: read_text(p, "program file", FiberpostError) for p in sorted(folder.iterdir())
@@ -30,7 +29,13 @@ def _program_problems(cell, task, traj, folder: Path, name: str | None) -> list[
     program = program_names(cell, name, target, tows=task.tows is not None)["program"]
     if f"{program}{suffix}" not in files and f"{program}_1{suffix}" not in files:
         raise FiberpostError(f"{folder}: no {target.upper()} program {program}{suffix} (give --name)")
-    return program_process_problems(cell, task, traj, files, target, program)
+    try:
+        problems = program_axis_problems(cell, [traj], files, target, program)
+    except PostError as exc:
+        return [f"{folder}: {exc}"]
+    if task.tows is None and cell.heater is None:
+        return problems
+    return problems + program_process_problems(cell, task, traj, files, target, program)
 
 
 @click.command(cls=_Command)
@@ -45,8 +50,9 @@ def _program_problems(cell, task, traj, folder: Path, name: str | None) -> list[
               help="TRAJECTORY is a linking move (fiberpost ply's links/): off the course, so no task and no "
                    "lay-up speed.")
 @click.option("--program", "program_dir", default=None, type=click.Path(file_okay=False, path_type=Path),
-              metavar="DIR", help="A folder of the KRL program of TRAJECTORY (fiberpost post's): its tow triggers are "
-                                  "read back and every tow end they give checked against the course.")
+              metavar="DIR", help="A folder of the KRL or RAPID program of TRAJECTORY (fiberpost post's): read back, "
+                                  "every axis at every knot and the segment times compared with TRAJECTORY, and every "
+                                  "tow end its triggers give checked against the course.")
 @click.option("--name", default=None, help="With --program: the program's name; default: the cell's.")
 @_clearance()
 @_placing
@@ -59,7 +65,8 @@ def check(trajectory: Path, cell_spec: str, task_spec: str | None, tolerance: fl
     Rebuilds the clamped cubic spline through the knots; exits 1 listing every violation. The course is placed
     as recorded beside TRAJECTORY (report.json) unless --place is given. A course with tows: every tow end
     lands within 0.1 mm of where CAM put it, the knife and the feed act at the cutting speed or below, no tow
-    is shorter than the head's shortest; with --program, as the program's triggers switch them.
+    is shorter than the head's shortest; with --program, as the program's triggers switch them, and the
+    program's points (every axis, the external ones included) and times as TRAJECTORY's.
     """
     import dataclasses
 
@@ -87,7 +94,7 @@ def check(trajectory: Path, cell_spec: str, task_spec: str | None, tolerance: fl
         result = check_trajectory(traj, the_cell, the_task, tolerance / 100.0, collision=not no_collision)
     if program_dir is not None:
         if link or the_task is None:
-            raise click.BadParameter("a program's tows are checked against the course it lays", param_hint="--program")
+            raise click.BadParameter("a program is checked against the course it lays", param_hint="--program")
         result = dataclasses.replace(result, violations=result.violations + tuple(
             _program_problems(the_cell, the_task, traj, program_dir, name)))
     click.echo(f"{trajectory}: {traj.knots} knots, {traj.duration:.3f} s; velocity "

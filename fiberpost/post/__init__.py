@@ -93,11 +93,12 @@ TIME_TOLERANCE = 0.5 * 10.0 ** -TIME_DECIMALS + 1e-9
 
 def _axis_label(cell: Cell, axis: str, target: str) -> str:
     """An axis as the program names it: A1 .. An; an external axis by its slot and the cell's name, KRL
-    ``E2 (T1)``, RAPID ``eax_b (T1)``."""
+    ``E2 (T1)`` (``E1`` where the two agree), RAPID ``eax_b (T1)``."""
     if axis in cell.axes[:cell.robot_dof]:
         return axis
     number = cell.external_axes[axis]
-    return f"{f'eax_{rapid.EAX[number - 1]}' if target == 'rapid' else f'E{number}'} ({axis})"
+    slot = f"eax_{rapid.EAX[number - 1]}" if target == "rapid" else f"E{number}"
+    return slot if slot == axis else f"{slot} ({axis})"
 
 
 def program_axis_problems(cell: Cell, pieces: list[Trajectory], files: dict[str, str], target: str,
