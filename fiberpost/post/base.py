@@ -158,7 +158,8 @@ def end_point(cell: Cell, q: np.ndarray, posture: int, scene=None) -> np.ndarray
     move = np.vstack([straight, scene.edge_samples(straight, q)])
     distance, pairs = scene.distances(move)
     worst = int(np.argmin(distance))
-    raise PostError(f"no clear approach or retract move at the course end {to_user_array(cell.axes, q).round(3).tolist()}: the "
+    end = to_user_array(cell.axes, q).round(3).tolist()
+    raise PostError(f"no clear approach or retract move at the course end {end}: the "
                     f"point {cell.approach * 1000:g} mm along tool -Z or its straight move onto the course collides "
                     f"({pairs[worst]} {gap_text(distance[worst])}, below the clearance {scene.clearance * 1000:g} mm; "
                     "the positioner turned by up to 30 degrees does not clear it either)")

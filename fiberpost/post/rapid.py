@@ -303,8 +303,8 @@ def _common(cell: Cell, names: dict, tows: bool = False) -> dict:
 
 
 def _units(cell: Cell, names: dict) -> dict:
-    """The mechanical units the program activates (``mechanical_units``, ActUnit in this order, DeactUnit in the reverse):
-    the positioner's (``[controller] unit``) when the controller drives it, the track's (``[controller]
+    """The mechanical units the program activates (``mechanical_units``, ActUnit in this order, DeactUnit in the
+    reverse): the positioner's (``[controller] unit``) when the controller drives it, the track's (``[controller]
     track_unit``), in the order of their first external axis; and ``axes_note``, the module's comment on what
     the jointtargets' external axes hold."""
     slots = external_slots(cell)
