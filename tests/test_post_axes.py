@@ -13,7 +13,7 @@ import pytest
 from cli_helper import fiberpost
 from fiberpost.cellload import load_cell
 from fiberpost.errors import CellError
-from fiberpost.post import PostError, krl, post_program, program_axis_problems, rapid
+from fiberpost.post import PostError, PostOptions, krl, post_program, program_axis_problems, rapid
 from fiberpost.resources import cells_dir
 from fiberpost.trajectory import read_trajectory_csv
 from fiberpost.units import to_user_array
@@ -184,7 +184,6 @@ def test_points_without_the_track_are_caught(track, track_traj):
 
 
 def test_a_template_that_drops_the_track_is_refused_before_writing(tmp_path, track, track_traj):
-    from fiberpost.post import PostOptions
     from fiberpost.resources import templates_dir
 
     template = (templates_dir() / "krl" / "program.dat.j2").read_text()
@@ -272,3 +271,17 @@ def test_a_rapid_robtarget_on_the_track_is_where_the_track_carries_the_tcp(track
     shift = track.robot_base[:3, :3].T @ (track.track.direction * point.values[7] / 1000.0)
     np.testing.assert_allclose(trans, (tcp[:3, 3] + shift) * 1000.0, atol=5e-4 + 1e-9)
     assert target.endswith(f"[{point.values[6]:.3f}, {point.values[7]:.3f}, 9E9, 9E9, 9E9, 9E9]]")
+
+
+def test_a_planar_arm_on_a_track_gets_krl_with_both_external_axes_and_no_rapid():
+    from fiberpost.trajectory import Trajectory
+
+    cell = load_cell(cells_dir() / "planar-2r-track.toml")
+    q = np.array([[0.3, -1.2, 1.5, -0.4], [0.31, -1.21, 1.52, -0.39]])
+    traj = Trajectory(cell.axes, np.array([0.0, 1.0]), np.array([0, 1]), q)
+    with pytest.raises(PostError, match=r"the cell planar-2r-track has 2 \(A1, A2\): no RAPID program"):
+        rapid.emit(cell, traj)
+    files = krl.emit(cell, traj, PostOptions(name="PLANAR_TRACK", collision=False))
+    assert "; Axis values in degrees, T1 in mm (A1..A2, E1 = E1, E2 = T1);" in files["PLANAR_TRACK.src"]
+    program = krl.read(files, "PLANAR_TRACK", cell.axes, cell.external_axes)
+    assert np.abs(to_user_array(cell.axes, program.q) - to_user_array(cell.axes, q)).max() <= PRINTED

@@ -269,9 +269,9 @@ def routine(module: str) -> str:
 def _six_axes(cell: Cell) -> None:
     """A jointtarget holds the robot axes rax_1..rax_6: a cell with fewer has no RAPID program."""
     if cell.robot_dof != 6:
+        robot = ", ".join(cell.axes[:cell.robot_dof])
         raise PostError(f"RAPID jointtargets hold the six robot axes rax_1..rax_6, and the cell {cell.name} has "
-                        f"{cell.robot_dof} ({', '.join(cell.axes[:-1])}): no RAPID program is written for it "
-                        "(KRL writes the axes it has)")
+                        f"{cell.robot_dof} ({robot}): no RAPID program is written for it (KRL writes the axes it has)")
 
 
 def _common(cell: Cell, names: dict, tows: bool = False) -> dict:
