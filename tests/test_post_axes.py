@@ -27,7 +27,7 @@ PRINTED = 0.0005 + 1e-9
 RAPID_SIGNALS = {'vendor = "kuka"': 'vendor = "abb"',
                  "signals = { feed = 1, cut = 2, compaction = 3 }":
                      'signals = { feed = "doFeed", cut = "doCut", compaction = "doComp" }'}
-CONTROLLER_LINE = 'program = "FP_TRACK_HELIX30"'
+CONTROLLER_LINE = 'program = "FP_TRACK_HELIX20"'
 
 
 @pytest.fixture(scope="module")
@@ -61,7 +61,7 @@ def test_the_track_cells_default_map_numbers_its_axes_in_the_cells_order(track):
 
 def test_krl_points_carry_e1_and_the_track_as_e2_in_mm_and_read_back_as_the_trajectory(track, track_traj):
     _, files = post_program(track, track_traj)
-    src, dat = files["FP_TRACK_HELIX30.src"], files["FP_TRACK_HELIX30.dat"]
+    src, dat = files["FP_TRACK_HELIX20.src"], files["FP_TRACK_HELIX20.dat"]
     points = _dat_points(dat)
     first = points["XP1"]
     e1, t1 = to_user_array(track.axes, track_traj.q[0])[6:]
@@ -71,19 +71,19 @@ def test_krl_points_carry_e1_and_the_track_as_e2_in_mm_and_read_back_as_the_traj
                  "$VEL_EXTAX[1] = 20", "$VEL_EXTAX[2] = 20"):
         assert line in src
     assert "$VEL_EXTAX[3]" not in src
-    program = krl.read(files, "FP_TRACK_HELIX30", track.axes, track.external_axes)
+    program = krl.read(files, "FP_TRACK_HELIX20", track.axes, track.external_axes)
     assert program.axes == track.axes
     assert program.q.shape == track_traj.q.shape
     offset = np.abs(to_user_array(track.axes, program.q) - to_user_array(track.axes, track_traj.q))
     assert offset.max() <= PRINTED                       # every axis, E1 and T1 included
     np.testing.assert_allclose(np.diff(program.t), np.diff(track_traj.t), atol=0.5e-6 + 1e-9)
-    assert program_axis_problems(track, [track_traj], files, "krl", "FP_TRACK_HELIX30") == []
+    assert program_axis_problems(track, [track_traj], files, "krl", "FP_TRACK_HELIX20") == []
 
 
 def test_rapid_jointtargets_carry_e1_in_eax_a_and_the_track_in_eax_b_and_activate_both_units(track, track_traj):
     cell = _abb(track)
     _, files = post_program(cell, track_traj)
-    mod = files["FP_TRACK_HELIX30.mod"]
+    mod = files["FP_TRACK_HELIX20.mod"]
     e1, t1 = to_user_array(track.axes, track_traj.q[0])[6:]
     assert _jointtargets(mod)["jP1"] == [f"{e1:.3f}", f"{t1:.3f}", "9E9", "9E9", "9E9", "9E9"]
     main = mod[mod.index("PROC main()"):]
@@ -91,17 +91,17 @@ def test_rapid_jointtargets_carry_e1_in_eax_a_and_the_track_in_eax_b_and_activat
     assert main.index("DeactUnit TRACK1;") < main.index("DeactUnit STN1;")
     assert "the positioner is mechanical unit STN1, external axis eax_a; the track is mechanical unit TRACK1, " \
            "external axis eax_b, in mm" in mod
-    program = rapid.read_modules(files, "FP_TRACK_HELIX30", 6, track.axes, track.external_axes)
+    program = rapid.read_modules(files, "FP_TRACK_HELIX20", 6, track.axes, track.external_axes)
     assert program.axes == track.axes
     offset = np.abs(to_user_array(track.axes, program.q) - to_user_array(track.axes, track_traj.q))
     assert offset.max() <= PRINTED
-    assert program_axis_problems(cell, [track_traj], files, "rapid", "FP_TRACK_HELIX30") == []
+    assert program_axis_problems(cell, [track_traj], files, "rapid", "FP_TRACK_HELIX20") == []
 
 
 def test_a_given_track_unit_is_activated_and_one_named_like_the_positioners_is_refused(track, track_traj):
     cell = dataclasses.replace(_abb(track), controller={**_abb(track).controller, "track_unit": "IRBT_7"})
     _, files = post_program(cell, track_traj)
-    assert "ActUnit IRBT_7;" in files["FP_TRACK_HELIX30.mod"]
+    assert "ActUnit IRBT_7;" in files["FP_TRACK_HELIX20.mod"]
     same = dataclasses.replace(cell, controller={**cell.controller, "track_unit": "stn1"})
     with pytest.raises(PostError, match=r"\[controller\] track_unit = 'stn1' is also \[controller\] unit"):
         post_program(same, track_traj)
@@ -118,17 +118,17 @@ def test_a_custom_map_puts_each_axis_where_told(cell_copy, track_traj):
     assert cell.external_axes == {"E1": 2, "T1": 1}
     e1, t1 = to_user_array(cell.axes, track_traj.q[0])[6:]
     _, files = post_program(cell, track_traj)
-    assert _dat_points(files["FP_TRACK_HELIX30.dat"])["XP1"].endswith(f", E1 {t1:.3f}, E2 {e1:.3f}}}")
-    assert "(A1..A6, E1 = T1, E2 = E1)" in files["FP_TRACK_HELIX30.src"]
-    program = krl.read(files, "FP_TRACK_HELIX30", cell.axes, cell.external_axes)
+    assert _dat_points(files["FP_TRACK_HELIX20.dat"])["XP1"].endswith(f", E1 {t1:.3f}, E2 {e1:.3f}}}")
+    assert "(A1..A6, E1 = T1, E2 = E1)" in files["FP_TRACK_HELIX20.src"]
+    program = krl.read(files, "FP_TRACK_HELIX20", cell.axes, cell.external_axes)
     assert np.abs(to_user_array(cell.axes, program.q) - to_user_array(cell.axes, track_traj.q)).max() <= PRINTED
     abb = _abb(cell)
     _, files = post_program(abb, track_traj)
-    mod = files["FP_TRACK_HELIX30.mod"]
+    mod = files["FP_TRACK_HELIX20.mod"]
     assert _jointtargets(mod)["jP1"][:3] == [f"{t1:.3f}", f"{e1:.3f}", "9E9"]
     main = mod[mod.index("PROC main()"):]
     assert main.index("ActUnit TRACK1;") < main.index("ActUnit STN1;")   # in the order of their axis numbers
-    program = rapid.read_modules(files, "FP_TRACK_HELIX30", 6, cell.axes, cell.external_axes)
+    program = rapid.read_modules(files, "FP_TRACK_HELIX20", 6, cell.axes, cell.external_axes)
     assert np.abs(to_user_array(cell.axes, program.q) - to_user_array(cell.axes, track_traj.q)).max() <= PRINTED
 
 
@@ -136,11 +136,11 @@ def test_a_map_with_a_gap_writes_the_numbers_given(cell_copy, track_traj):
     cell = load_cell(cell_copy("kr210-track-mandrel",
                                {CONTROLLER_LINE: CONTROLLER_LINE + "\nexternal_axes = { E1 = 1, T1 = 3 }"}))
     _, files = post_program(cell, track_traj)
-    point = _dat_points(files["FP_TRACK_HELIX30.dat"])["XP1"]
+    point = _dat_points(files["FP_TRACK_HELIX20.dat"])["XP1"]
     assert " E1 " in point and " E3 " in point and " E2 " not in point
-    assert "$VEL_EXTAX[3] = 100" in files["FP_TRACK_HELIX30.src"]
+    assert "$VEL_EXTAX[3] = 100" in files["FP_TRACK_HELIX20.src"]
     _, files = post_program(_abb(cell), track_traj)
-    assert _jointtargets(files["FP_TRACK_HELIX30.mod"])["jP1"][1:3] == ["9E9", f"{track_traj.q[0, 7] * 1000:.3f}"]
+    assert _jointtargets(files["FP_TRACK_HELIX20.mod"])["jP1"][1:3] == ["9E9", f"{track_traj.q[0, 7] * 1000:.3f}"]
 
 
 def _edited(text: str, point: str, component: str, value: str) -> str:
@@ -153,8 +153,8 @@ def _edited(text: str, point: str, component: str, value: str) -> str:
 
 def test_a_krl_e2_value_changed_by_hand_is_caught_naming_the_axis(track, track_traj):
     _, files = post_program(track, track_traj)
-    edited = dict(files, **{"FP_TRACK_HELIX30.dat": _edited(files["FP_TRACK_HELIX30.dat"], "XP40", "E2", "0.000")})
-    problems = program_axis_problems(track, [track_traj], edited, "krl", "FP_TRACK_HELIX30")
+    edited = dict(files, **{"FP_TRACK_HELIX20.dat": _edited(files["FP_TRACK_HELIX20.dat"], "XP40", "E2", "0.000")})
+    problems = program_axis_problems(track, [track_traj], edited, "krl", "FP_TRACK_HELIX20")
     assert len(problems) == 1
     assert problems[0].startswith("E2 (T1) at knot 40 is 0.000 mm in the program and ")
 
@@ -162,25 +162,25 @@ def test_a_krl_e2_value_changed_by_hand_is_caught_naming_the_axis(track, track_t
 def test_a_rapid_eax_b_value_changed_by_hand_is_caught_naming_the_axis(track, track_traj):
     cell = _abb(track)
     _, files = post_program(cell, track_traj)
-    mod = files["FP_TRACK_HELIX30.mod"]
+    mod = files["FP_TRACK_HELIX20.mod"]
     old = _jointtargets(mod)["jP7"]
     line = f"[{', '.join(old)}]]"
     edited = mod.replace(line, f"[{', '.join([old[0], '12.5'] + old[2:])}]]", 1)
     assert edited != mod
-    problems = program_axis_problems(cell, [track_traj], {"FP_TRACK_HELIX30.mod": edited}, "rapid",
-                                     "FP_TRACK_HELIX30")
+    problems = program_axis_problems(cell, [track_traj], {"FP_TRACK_HELIX20.mod": edited}, "rapid",
+                                     "FP_TRACK_HELIX20")
     assert len(problems) == 1 and problems[0].startswith("eax_b (T1) at knot 7 is 12.500 mm in the program")
 
 
 def test_points_without_the_track_are_caught(track, track_traj):
     _, files = post_program(track, track_traj)
-    dat = re.sub(r", E2 [-0-9.]+\}", "}", files["FP_TRACK_HELIX30.dat"])
-    problems = program_axis_problems(track, [track_traj], dict(files, **{"FP_TRACK_HELIX30.dat": dat}), "krl",
-                                     "FP_TRACK_HELIX30")
+    dat = re.sub(r", E2 [-0-9.]+\}", "}", files["FP_TRACK_HELIX20.dat"])
+    problems = program_axis_problems(track, [track_traj], dict(files, **{"FP_TRACK_HELIX20.dat": dat}), "krl",
+                                     "FP_TRACK_HELIX20")
     assert problems == ["the program's points give no E2 (T1)"]
-    one = _edited(files["FP_TRACK_HELIX30.dat"], "XP3", "E2", "1.0").replace(", E2 1.0}", "}")
+    one = _edited(files["FP_TRACK_HELIX20.dat"], "XP3", "E2", "1.0").replace(", E2 1.0}", "}")
     with pytest.raises(PostError, match=r"do not all give the same axes \(some without E2 \(T1\)\)"):
-        krl.read(dict(files, **{"FP_TRACK_HELIX30.dat": one}), "FP_TRACK_HELIX30", track.axes, track.external_axes)
+        krl.read(dict(files, **{"FP_TRACK_HELIX20.dat": one}), "FP_TRACK_HELIX20", track.axes, track.external_axes)
 
 
 def test_a_template_that_drops_the_track_is_refused_before_writing(tmp_path, track, track_traj):
@@ -200,7 +200,7 @@ def test_check_program_compares_every_axis_of_a_multi_axis_cell(tmp_path, track_
     assert result.returncode == 0, result.stdout + result.stderr
     result = fiberpost("check", str(TRACK_TRAJECTORY), "--cell", cell, "--no-collision", "--program", str(out))
     assert result.returncode == 0, result.stdout + result.stderr
-    dat = out / "FP_TRACK_HELIX30.dat"
+    dat = out / "FP_TRACK_HELIX20.dat"
     dat.write_text(_edited(dat.read_text(), "XP12", "E1", "1.000"))
     result = fiberpost("check", str(TRACK_TRAJECTORY), "--cell", cell, "--no-collision", "--program", str(out))
     assert result.returncode == 1
