@@ -95,6 +95,16 @@ def best_of(optima: tuple[PostureOptimum, ...]) -> SearchResult:
     return SearchResult(best=best, postures=optima)
 
 
+def variant_columns(graph: LayeredGraph) -> tuple[int, np.ndarray]:
+    """The turn variants' count and, per variant and robot axis, the column of ``packed_values`` it takes
+    (nv, dof): the kernels' view of the variants."""
+    nv = graph.variants
+    turns = np.unravel_index(np.arange(nv), graph.turn_counts)
+    starts = np.cumsum([0] + list(graph.turn_counts[:-1]))
+    column = np.ascontiguousarray(np.stack([start + t for start, t in zip(starts, turns)], axis=-1), dtype=np.int64)
+    return nv, column
+
+
 def solve_posture(graph: LayeredGraph, posture: int, segment_floor: np.ndarray | None = None) -> PostureOptimum:
     """d_k,i+1 = min_k' { d_k',i + dist(L^(k,i+1), L^(k',i)) } (eq. 15), free first and last node, backtracking.
 
@@ -110,10 +120,7 @@ def solve_posture(graph: LayeredGraph, posture: int, segment_floor: np.ndarray |
     n, m = cause.shape
     if not np.all(np.any(cause == 0, axis=1)):
         return PostureOptimum(posture, name, None)
-    nv = graph.variants
-    turns = np.unravel_index(np.arange(nv), graph.turn_counts)
-    starts = np.cumsum([0] + list(graph.turn_counts[:-1]))
-    column = np.ascontiguousarray(np.stack([start + t for start, t in zip(starts, turns)], axis=-1), dtype=np.int64)
+    nv, column = variant_columns(graph)
     inv_v = np.ascontiguousarray(1.0 / graph.velocity[:-1])
     e1_cost = graph.step / graph.velocity[-1]
     floor = np.zeros(n - 1) if segment_floor is None else np.asarray(segment_floor, dtype=float)

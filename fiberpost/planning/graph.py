@@ -202,15 +202,35 @@ def build_graph(cell: Cell, task: Task, step: float | None = None,
     step = cell.step if step is None else step
     margin = cell.singularity_margin if singularity_margin is None else singularity_margin
     q_p = q_p_samples(lim["min"][-1], lim["max"][-1], step)
-    n, m, postures = len(task.frames), len(q_p), len(posture_names(cell))
+    axis_values, cause, limit_axis, singularity = classify_nodes(
+        cell, task.frames, len(q_p), lambda rows: q_p, margin, node_filter, lambda idx: q_p[idx[1]])
+
+    return LayeredGraph(
+        q_p=q_p, step=step, axis_values=tuple(axis_values), cause=cause, limit_axis=limit_axis,
+        singularity=singularity, posture_names=posture_names(cell),
+        velocity=lim["velocity"], acceleration=lim["acceleration"], axes=cell.axes,
+    )
+
+
+def classify_nodes(cell: Cell, frames: np.ndarray, m: int, values_of: Callable[[slice], np.ndarray], margin: float,
+                   node_filter: NodeFilter | None, filter_values: Callable[[tuple], np.ndarray]) -> tuple:
+    """The nodes of every frame and its m redundant samples, classified (IK of eq. 11 and the filters): axis
+    values (per robot axis (n, m, P, turns)), cause, limit_axis and singularity codes (n, m, P).
+
+    ``values_of(rows)``: the redundant values of the nodes of a slice of frames (q_p (m,) for every frame, or
+    (rows, m, r)); ``filter_values(idx)``: those of the admissible nodes at ``idx`` (np.nonzero of cause), for
+    ``node_filter`` (the collision filter of eq. 9). The second half of the frames is classified on the other
+    core, into memory shared with it; chunks of frames keep the temporaries small (and in cache) whatever the
+    course length.
+    """
+    lim = cell.limit_arrays()
+    n, postures = len(frames), len(posture_names(cell))
     shape = (n, m, postures)
-    # The second half of the frames is classified on the other core, into memory shared with it.
     axis_values = tuple(shared_empty(shape + (turn_count(lim["min"][j], lim["max"][j]),), float)
                         for j in range(cell.robot_dof))
     cause = shared_empty(shape, np.int8)
     limit_axis = shared_empty(shape, np.int8)
     singularity = shared_empty(shape, np.int8)
-    # Chunks of frames keep the temporaries small (and in cache) whatever the course length.
     chunk = max(1, _CHUNK_POSES // m)
 
     def classify(first: int, last: int) -> bool:
@@ -218,7 +238,7 @@ def build_graph(cell: Cell, task: Task, step: float | None = None,
             rows = slice(start, min(last, start + chunk))
             limit_axis[rows] = -1
             singularity[rows] = -1
-            _classify(cell, task.frames[rows], q_p, margin, lim, [v[rows] for v in axis_values],
+            _classify(cell, frames[rows], values_of(rows), margin, lim, [v[rows] for v in axis_values],
                       cause[rows], limit_axis[rows], singularity[rows])
         return True
 
@@ -228,14 +248,9 @@ def build_graph(cell: Cell, task: Task, step: float | None = None,
     if node_filter is not None:
         idx = np.nonzero(cause == ADMISSIBLE)
         q = np.stack([v[idx + (0,)] for v in axis_values], axis=-1)
-        keep = node_filter(q, q_p[idx[1]])
+        keep = node_filter(q, filter_values(idx))
         cause[tuple(i[~keep] for i in idx)] = COLLISION
-
-    return LayeredGraph(
-        q_p=q_p, step=step, axis_values=tuple(axis_values), cause=cause, limit_axis=limit_axis,
-        singularity=singularity, posture_names=posture_names(cell),
-        velocity=lim["velocity"], acceleration=lim["acceleration"], axes=cell.axes,
-    )
+    return axis_values, cause, limit_axis, singularity
 
 
 def _classify(cell: Cell, frames: np.ndarray, q_x: np.ndarray, margin: float, lim: dict[str, np.ndarray],

@@ -25,11 +25,9 @@ import numpy as np
 from .. import kernels
 from ..cell import Cell
 from ..kinematics import posture_names
-from ..kinematics.turns import turn_count
-from ..parallel import both, can_share, shared_empty
 from ..task import Task
-from .dp import PostureOptimum
-from .graph import _CHUNK_POSES, ADMISSIBLE, COLLISION, JOINT_LIMIT, Grid, LayeredGraph, NodeFilter, _classify, q_p_samples
+from .dp import PostureOptimum, variant_columns
+from .graph import ADMISSIBLE, JOINT_LIMIT, Grid, LayeredGraph, NodeFilter, classify_nodes, q_p_samples
 
 MAX_OFFSETS = 400_000
 """The most grid offsets a node's scan lists (tau doubles up to it); beyond, the result keeps its gap."""
@@ -65,26 +63,9 @@ def build_grid_graph(cell: Cell, task: Task, steps: np.ndarray, singularity_marg
         origin, dims = np.zeros((n, len(steps)), dtype=np.int64), tuple(int(c) for c in count)
     grid = Grid(lo=lim["min"][dof:].copy(), step=steps, count=count, dims=tuple(int(d) for d in dims),
                 origin=np.asarray(origin, dtype=np.int64), prove=prove)
-    m, postures = grid.size, len(posture_names(cell))
-    shape = (n, m, postures)
-    axis_values = tuple(shared_empty(shape + (turn_count(lim["min"][j], lim["max"][j]),), float)
-                        for j in range(dof))
-    cause = shared_empty(shape, np.int8)
-    limit_axis = shared_empty(shape, np.int8)
-    singularity = shared_empty(shape, np.int8)
-    chunk = max(1, _CHUNK_POSES // m)
-
-    def classify(first: int, last: int) -> bool:
-        for start in range(first, last, chunk):
-            rows = slice(start, min(last, start + chunk))
-            limit_axis[rows] = -1
-            singularity[rows] = -1
-            _classify(cell, task.frames[rows], grid.layer_values(rows), margin, lim, [v[rows] for v in axis_values],
-                      cause[rows], limit_axis[rows], singularity[rows])
-        return True
-
-    middle = n // 2 if can_share() and n * m >= 2 * _CHUNK_POSES else n
-    both(lambda: classify(0, middle), lambda: classify(middle, n))
+    m = grid.size
+    axis_values, cause, limit_axis, singularity = classify_nodes(
+        cell, task.frames, m, grid.layer_values, margin, node_filter, lambda idx: grid.values(idx[0], idx[1]))
     # The range ends themselves are left out: a path resting on one makes the fitted spline ring past it.
     index = grid.indices(np.arange(n)[:, None], np.arange(m)[None, :])            # (n, m, r)
     for a in range(len(steps)):
@@ -93,13 +74,6 @@ def build_grid_graph(cell: Cell, task: Task, steps: np.ndarray, singularity_marg
             at_end = end[:, :, None] & (cause == ADMISSIBLE)
             cause[at_end] = JOINT_LIMIT
             limit_axis[at_end] = dof + a
-
-    if node_filter is not None:
-        idx = np.nonzero(cause == ADMISSIBLE)
-        q = np.stack([v[idx + (0,)] for v in axis_values], axis=-1)
-        keep = node_filter(q, grid.values(idx[0], idx[1]))
-        cause[tuple(i[~keep] for i in idx)] = COLLISION
-
     return LayeredGraph(
         q_p=q_p_samples(grid.lo[0], lim["max"][dof], steps[0]), step=float(steps[0]),
         axis_values=tuple(axis_values), cause=cause, limit_axis=limit_axis, singularity=singularity,
@@ -135,11 +109,8 @@ def solve_grid_posture(graph: LayeredGraph, posture: int, segment_floor: np.ndar
     n, m = cause.shape
     if not np.all(np.any(cause == 0, axis=1)):
         return PostureOptimum(posture, name, None)
-    nv = graph.variants
+    nv, column = variant_columns(graph)
     dof = len(graph.axis_values)
-    turns = np.unravel_index(np.arange(nv), graph.turn_counts)
-    starts = np.cumsum([0] + list(graph.turn_counts[:-1]))
-    column = np.ascontiguousarray(np.stack([start + t for start, t in zip(starts, turns)], axis=-1), dtype=np.int64)
     inv_v = np.ascontiguousarray(1.0 / graph.velocity[:dof])
     weights = grid.step / graph.velocity[dof:]
     jumps = np.max(np.abs(np.diff(grid.origin, axis=0)), axis=0) if n > 1 else np.zeros(len(grid.dims), np.int64)
