@@ -49,11 +49,11 @@ T1_INCREMENT_M = LEAD_M / COUNTS          # 1.9e-8 m: one encoder increment of T
 
 
 def track_cell(folder: Path, name: str, drives: str | None = None, replace: dict[str, str] | None = None) -> Path:
-    """kr210-track-mandrel with its [drive] table replaced by ``drives`` (default [drive.E1] and [drive.T1]),
+    """kr210-track-mandrel with its drive tables replaced by ``drives`` (default [drive.E1] and [drive.T1]),
     ``replace`` applied, written into ``folder`` with absolute paths to the bundled URDF and task."""
     text = (cells_dir() / "kr210-track-mandrel.toml").read_text()
     text = text.replace('"kr210-track-mandrel/', f'"{(cells_dir() / "kr210-track-mandrel").as_posix()}/')
-    start, end = text.index("[drive]\n"), text.index("[collision]")
+    start, end = text.index("[drive."), text.index("[collision]")
     text = text[:start] + (E1_DRIVE + "\n" + T1_DRIVE if drives is None else drives) + "\n" + text[end:]
     for old, new in (replace or {}).items():
         assert old in text, old
@@ -342,17 +342,18 @@ def test_a_one_drive_cell_keeps_its_drive_table_and_its_files(kr210, irb2400):
         assert positioner_only(cell.drives) and stream_file(cell.drives, "E1") == "positioner.log"
 
 
-def test_the_bundled_track_cells_drive_is_its_positioners_and_keeps_the_one_drive_files(fmu_cache):
-    from fiberpost.cosim.run import cosimulate_drives, drives_files, drives_report
+def test_the_bundled_track_cell_cosimulates_each_axis_on_its_own_column(fmu_cache):
+    from fiberpost.cosim.run import cosimulate_drives, drives_files
 
     cell = load_cell(cells_dir() / "kr210-track-mandrel.toml")
-    assert [(d.axis, d.where) for d in cell.drives] == [("E1", "[drive]")]
+    assert [(d.axis, d.where) for d in cell.drives] == [("E1", "[drive.E1]"), ("T1", "[drive.T1]")]
     traj = read_trajectory_csv(TRACK_TRAJ, cell.axes)
     results = cosimulate_drives(cell, traj)
-    assert list(results) == ["E1"] and drives_report(cell, results) is results["E1"].report
-    assert sorted(drives_files(cell, results)) == ["cosim.csv", "cosim.png", "report.json"]
-    # E1 itself, not the trajectory's last column (T1), is what the FMU follows.
-    np.testing.assert_allclose(results["E1"].setpoint[0], traj.q[0, cell.axes.index("E1")], atol=1e-12)
+    assert list(results) == ["E1", "T1"]
+    assert sorted(drives_files(cell, results)) == ["E1.csv", "E1.png", "T1.csv", "T1.png", "report.json"]
+    # Each FMU follows its own axis, not the trajectory's last column.
+    for axis in ("E1", "T1"):
+        np.testing.assert_allclose(results[axis].setpoint[0], traj.q[0, cell.axes.index(axis)], atol=1e-12)
 
 
 # A second positioner axis: its line is carried by E1.
