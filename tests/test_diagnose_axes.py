@@ -156,15 +156,20 @@ def test_a_frame_beyond_the_track_fails_and_says_how_far(tmp_path):
 
 def test_the_cells_too_fine_grid_is_examined_coarse_and_said(tmp_path):
     """planar-2r-track's own grid (0.5 deg x 10 mm: 721 x 101 nodes) is over 20000 nodes: without --step and
-    --track-step the planner's coarse grid (4 x the steps, 181 x 26) is examined and a note says so."""
+    --track-step the planner's coarse grid (c x the steps, gridsearch.coarse_factor) is examined and a note
+    says so."""
+    from fiberpost.planning.gridsearch import coarse_factor
+
+    factor = coarse_factor(np.array([721, 101]))
+    assert factor > 1
     run = fiberpost("diagnose", str(PLANAR), "-o", str(tmp_path / "out"))
     assert run.returncode == 0, run.stderr
     notes = [line for line in run.stderr.splitlines() if line.startswith("note: ")]
-    assert len(notes) == 1 and "72821 nodes" in notes[0] and "4 x its steps" in notes[0]
+    assert len(notes) == 1 and "72821 nodes" in notes[0] and f"{factor} x its steps" in notes[0]
     assert "--step and --track-step" in notes[0]
     grid = json.loads((tmp_path / "out" / "diagnose.json").read_text())["summary"]["grid"]
-    assert grid["coarse_factor"] == 4 and grid["cell_nodes_per_frame"] == 721 * 101
-    assert grid["axes"]["E1"]["step"] == 2.0 and grid["axes"]["T1"]["step"] == 40.0
+    assert grid["coarse_factor"] == factor and grid["cell_nodes_per_frame"] == 721 * 101
+    assert grid["axes"]["E1"]["step"] == 0.5 * factor and grid["axes"]["T1"]["step"] == 10.0 * factor
     assert grid["nodes_per_frame"] == 181 * 26
 
 
