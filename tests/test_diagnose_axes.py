@@ -170,7 +170,7 @@ def test_the_cells_too_fine_grid_is_examined_coarse_and_said(tmp_path):
     grid = json.loads((tmp_path / "out" / "diagnose.json").read_text())["summary"]["grid"]
     assert grid["coarse_factor"] == factor and grid["cell_nodes_per_frame"] == 721 * 101
     assert grid["axes"]["E1"]["step"] == 0.5 * factor and grid["axes"]["T1"]["step"] == 10.0 * factor
-    assert grid["nodes_per_frame"] == 181 * 26
+    assert grid["nodes_per_frame"] == int(np.prod(np.ceil(np.array([721, 101]) / factor)))
 
 
 def test_a_grid_beyond_the_memory_budget_is_refused_naming_the_steps(tmp_path):
