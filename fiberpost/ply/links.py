@@ -38,11 +38,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..cell import Cell
-from ..check import check_trajectory, lift_problems
+from ..check import check_trajectory, lift_problems, segment_extrema
 from ..collision import Scene, gap_text
 from ..errors import PlanningError
 from ..geometry import rot_x, rot_y
-from ..planning.timing import fit_knots, time_optimal
+from ..planning.timing import FIT_TARGET, MIN_SEGMENT_S, fit_knots, time_optimal
 from ..trajectory import Trajectory
 
 LIFTS = (1.0, 3.0, 6.0)  # lift heights tried, in multiples of approach_mm, in this order
@@ -57,6 +57,8 @@ _SLACK_MIN = 0.02     # the slowest axis's share of the bend
 _TRANSFER_KNOTS = 48   # knots of the straight way between its lifts, their ends included
 _PROJECT_TOL = 1e-8      # m
 _JACOBIAN_STEP = 1e-7    # rad
+SHAPE_ABOVE = 1.1        # a smooth way's link slower than this many times its bound is shaped anew (fastest)
+SHAPE_LIFT_SHARE = 0.25  # of the shaped link's time: each end's part along the tool axis
 
 
 @dataclass(frozen=True, eq=False)
@@ -111,7 +113,7 @@ def plan_link(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, scene: Scene |
         failures = []
         for way in _ways(cell, q_end, q_start, lift, accept, failures):
             try:
-                traj, best, pair, chord = _continuous(cell, q_end, q_start, way, lift, scene, contact)
+                traj, best, pair, chord = _continuous(cell, q_end, q_start, way, lift, scene, contact, bound)
             except _Collides as exc:
                 failures.append(str(exc))
                 continue
@@ -340,26 +342,92 @@ def _knots(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, way: _Way, lift: 
 
 
 def _continuous(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, way: _Way, lift: float,
-                scene: Scene | None, contact: Scene | None) -> tuple[Trajectory, float | None, str, float]:
+                scene: Scene | None, contact: Scene | None,
+                bound: float = 0.0) -> tuple[Trajectory, float | None, str, float]:
     """One rest-to-rest motion along a way (:func:`_knots`): timed, checked against the limits and the lifts'
-    lines (knots added along the lifts until the spline keeps to them), and for collisions (_Collides); with a
-    scene, knots added where a straight joint move between two knots would leave the spline by more than
-    the chord budget (:func:`chord_budget`, :func:`chord_deviation`). Returns the trajectory, its clearance and pair, and the chord
-    deviation (m, 0 without a scene)."""
+    lines (knots added along the lifts until the spline keeps to them), and for collisions (_Collides). A
+    smooth way that takes more than SHAPE_ABOVE times the link's ``bound`` is shaped anew by
+    :func:`~fiberpost.ply.fastest.fastest` (the first spline kept where the faster one collides). With a
+    scene, knots added where a straight joint move between two knots would leave the spline by more than the
+    chord budget (:func:`chord_budget`, :func:`chord_deviation`). Returns the trajectory, its clearance and
+    pair, and the chord deviation (m, 0 without a scene)."""
+    from .fastest import fastest
+
     free = dataclasses.replace(cell, layup_speed=None)
     lim = cell.limit_arrays()
+    collided = None
     for lift_knots in _LIFT_KNOTS:
         q = _knots(cell, q_end, q_start, way, lift, lift_knots)
         if np.any(q < lim["min"]) or np.any(q > lim["max"]):
             raise _Collides("the way leaves the joint limits")
         if scene is not None:
-            _clear_corners(q, cell, scene, contact)
+            try:
+                _clear_corners(q, cell, scene, contact)
+            except _Collides as exc:
+                if way.corners or way.bulge is not None:
+                    raise
+                collided = exc             # the straight way: shaped clear of it below, if it can be
         traj = _timed(free, q)
         off = lift_problems(cell, traj)
         if not off:
             break
     else:
         raise _Collides(off[0])
+    if collided is not None or traj.duration > SHAPE_ABOVE * bound:
+        gap = None if scene is None else _gap(scene, contact)
+        shaped = fastest(cell, traj, lift, SHAPE_LIFT_SHARE, gap, 0.0 if scene is None else scene.clearance)
+        if shaped is not None and (collided is not None or shaped.duration < traj.duration) \
+                and not lift_problems(cell, shaped):
+            try:
+                if scene is not None:
+                    _clear_corners(shaped.q, cell, scene, contact)
+                return _finished(free, shaped, cell, scene, contact, retime=False)
+            except _Collides:
+                pass
+    if collided is not None:
+        raise collided
+    return _finished(free, traj, cell, scene, contact, retime=True)
+
+
+def _slowed(cell: Cell, traj: Trajectory) -> Trajectory:
+    """The trajectory slowed uniformly in time (every knot time times f: velocities / f, accelerations / f^2)
+    until its worst velocity ratio and the square root of its worst acceleration ratio are at most
+    FIT_TARGET, its knot times and values rounded as written."""
+    lim = cell.limit_arrays()
+    for _ in range(4):
+        ext = segment_extrema(traj)
+        velocity = np.maximum(np.abs(ext["velocity"][0]), np.abs(ext["velocity"][1])) / lim["velocity"]
+        acceleration = np.maximum(np.abs(ext["acceleration"][0]), np.abs(ext["acceleration"][1])) / lim["acceleration"]
+        worst = max(float(velocity.max()), math.sqrt(float(acceleration.max())))
+        if worst <= FIT_TARGET:
+            break
+        factor = (worst / FIT_TARGET) * (1 + 1e-6)
+        # The slowed spline's own points at knot times on whole microseconds, so that writing them moves nothing.
+        times = np.round(traj.t * factor, 6)
+        traj = Trajectory(traj.axes, times, traj.task_index, traj.spline()(times / factor)).rounded()
+    return traj
+
+
+def _gap(scene: Scene, contact: Scene):
+    """The smallest distance between the bodies at axis values q (N, axes), the roller's contact with the part
+    allowed where ``in_lift`` (N,) (exact below three times the clearance)."""
+    cutoff = 3 * scene.clearance
+
+    def gap(q: np.ndarray, in_lift: np.ndarray) -> np.ndarray:
+        out = np.empty(len(q))
+        for which, mask in ((contact, in_lift), (scene, ~in_lift)):
+            if mask.any():
+                out[mask] = which.distances(q[mask], cutoff=cutoff)[0]
+        return out
+
+    return gap
+
+
+def _finished(free: Cell, traj: Trajectory, cell: Cell, scene: Scene | None, contact: Scene | None,
+              retime: bool) -> tuple[Trajectory, float | None, str, float]:
+    """A timed link with knots added until straight joint moves between them keep to the chord budget (the
+    spline's own midpoints: re-timed by TOPP-RA with ``retime``, else at the midpoint times, which leaves
+    the clamped spline as it was), checked against every limit and for collisions (_Collides)."""
     chord = 0.0
     if scene is not None:
         budget = chord_budget(scene.clearance)
@@ -370,16 +438,28 @@ def _continuous(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, way: _Way, l
                 break
             # The spline's own midpoints where the chord strays: the same curve, in more and shorter moves.
             wide = np.flatnonzero(deviation > budget)
-            middles = traj.spline()((traj.t[wide] + traj.t[wide + 1]) / 2)
-            traj = _timed(free, np.insert(traj.q, wide + 1, middles, axis=0))
+            # (On whole microseconds: a point of the spline anywhere inside a segment leaves it as it was.)
+            times = np.round((traj.t[wide] + traj.t[wide + 1]) / 2, 6)
+            middles = traj.spline()(times)
+            if retime:
+                traj = _timed(free, np.insert(traj.q, wide + 1, middles, axis=0))
+                continue
+            if np.min(np.diff(traj.t)) / 2 < MIN_SEGMENT_S + 2e-6:
+                raise _Collides("the link's knots cannot be split into moves of 12 ms or more")
+            traj = Trajectory(traj.axes, np.insert(traj.t, wide + 1, times), np.full(traj.knots + len(wide), -1),
+                              np.insert(traj.q, wide + 1, middles, axis=0)).rounded()
         else:
             raise _Collides(f"the straight moves between the link's knots stray {chord * 1000:.1f} mm from its "
                             f"spline, more than {budget * 1000:g} mm")
+        if not retime:
+            traj = _slowed(free, traj)
         off = lift_problems(cell, traj)
         if off:
             raise _Collides(off[0])
     result = check_trajectory(traj, free, None, collision=False)
     if not result.ok:
+        if not retime:              # a shaped link that rounding took over a limit: the first one instead
+            raise _Collides("; ".join(result.violations))
         raise PlanningError("a link breaks the cell's limits (a fiberpost bug; please report): "
                             + "; ".join(result.violations))
     best, pair = (None, "") if scene is None else _clearance(traj, cell, scene, contact)
