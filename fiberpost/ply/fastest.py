@@ -106,7 +106,7 @@ class _Programme:
         self.gap, self.clearance = gap, clearance
         tau = np.linspace(0.0, 1.0, CLEAR_SAMPLES * segments + 1)[1:-1]
         self.clear_rows = design(tau, segments)
-        self.clear_lift = (tau < share) | (tau > 1.0 - share)
+        self.clear_lift = ((tau < share) | (tau > 1.0 - share)) & (lift > 0)
         self.cell, self.lift, self.m = cell, lift, segments
         self.n = n = len(q_end)
         self.p = segments + 3
@@ -127,8 +127,8 @@ class _Programme:
         count = max(int(round(share * segments * SAMPLES)), 4)
         tau = np.linspace(0.0, share, count + 1)[1:]
         frames = reached_frames(cell, np.stack([q_end, q_start]))
-        self.lifts = [(design(tau, segments), frames[0, :3, 3], frames[0, :3, 2]),
-                      (design(1.0 - tau, segments), frames[1, :3, 3], frames[1, :3, 2])]
+        self.lifts = [] if lift <= 0 else [(design(tau, segments), frames[0, :3, 3], frames[0, :3, 2]),
+                                           (design(1.0 - tau, segments), frames[1, :3, 3], frames[1, :3, 2])]
         self.lo = np.repeat(lim["min"], self.p)
         self.hi = np.repeat(lim["max"], self.p)
 
@@ -204,8 +204,8 @@ class _Programme:
             block, rhs = self._clear_rows(c)
             up_rows.append(block)
             up_rhs.append(rhs)
-        lift_eq = sp.vstack(eq_rows).tocsr()
-        lift_up = sp.vstack(up_rows).tocsr()
+        lift_eq = sp.vstack(eq_rows).tocsr() if eq_rows else sp.csr_matrix((0, nc))
+        lift_up = sp.vstack(up_rows).tocsr() if up_rows else sp.csr_matrix((0, nc))
         ne, nh = lift_eq.shape[0], lift_up.shape[0]
         nv = nc + 1 + 2 * ne + nh
 
@@ -221,11 +221,11 @@ class _Programme:
             sp.hstack([-self.a_rows, -2 * t_k * self.a_lim[:, None], sp.csr_matrix((nar, rest))]),
             sp.hstack([lift_up, sp.csr_matrix((nh, 1 + 2 * ne)), -sp.identity(nh)]),
         ]).tocsr()
-        b_ub = np.concatenate([np.zeros(2 * nvr), np.tile(-self.a_lim * t_k ** 2, 2), np.concatenate(up_rhs)])
+        b_ub = np.concatenate([np.zeros(2 * nvr), np.tile(-self.a_lim * t_k ** 2, 2), *up_rhs])
         a_eq = sp.vstack([pad(self.end_rows, 0, nv - nc),
                           sp.hstack([lift_eq, sp.csr_matrix((ne, 1)), sp.identity(ne), -sp.identity(ne),
                                      sp.csr_matrix((ne, nh))])]).tocsr()
-        b_eq = np.concatenate([self.end_rhs, np.concatenate(eq_rhs)])
+        b_eq = np.concatenate([self.end_rhs, *eq_rhs])
         cost = np.zeros(nv)
         cost[nc] = 1.0
         cost[nc + 1:] = MU

@@ -44,6 +44,7 @@ from ..errors import PlanningError
 from ..geometry import rot_x, rot_y
 from ..planning.timing import FIT_TARGET, MIN_SEGMENT_S, fit_knots, time_optimal
 from ..trajectory import Trajectory
+from ..units import to_user_array
 
 LIFTS = (1.0, 3.0, 6.0)  # lift heights tried, in multiples of approach_mm, in this order
 LIFT_SHARE = 0.12        # of the straight way's time: each end's part bent to rise or descend along the tool axis
@@ -96,7 +97,7 @@ def plan_link(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, scene: Scene |
     """The link from a course's last knot ``q_end`` to the next course's first knot ``q_start`` (axis values,
     rad). ``label`` names the two courses in errors. Raises PlanningError when every way collides or the lifted
     points cannot be reached."""
-    if cell.approach <= 0:
+    if cell.approach <= 0 and not in_plane(cell):
         raise PlanningError(f"link {label}: the cell's [process] approach_mm is {cell.approach * 1000:g}; linking "
                             "courses needs the head lifted off the part (approach_mm > 0)")
     problems = []
@@ -108,7 +109,7 @@ def plan_link(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, scene: Scene |
 
     accept = None if scene is None else clear
     bound = link_bound(cell, q_end, q_start)
-    for factor in LIFTS:
+    for factor in LIFTS if cell.approach > 0 else (0.0,):
         lift = factor * cell.approach
         failures = []
         for way in _ways(cell, q_end, q_start, lift, accept, failures):
@@ -121,6 +122,13 @@ def plan_link(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, scene: Scene |
         problems.append(f"lifted {lift * 1000:.0f} mm: {failures[0]} ({len(failures)} ways tried)")
     raise PlanningError(f"link {label}: no clear linking move; " + "; ".join(problems)
                         + "; move the fixture or change the course order")
+
+
+def in_plane(cell: Cell) -> bool:
+    """A planar arm (``ik = "planar2r"``) without an approach: it cannot leave its plane, so its links have no
+    lifts; they run in the plane from rest to rest (collision-checked, the roller against the part all the
+    way)."""
+    return cell.ik == "planar2r" and cell.approach <= 0
 
 
 class _Collides(Exception):
@@ -152,15 +160,22 @@ def _ways(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, lift: float, accep
     middle = (q_end + q_start) / 2
     for via in _vias(cell, q_end, q_start):
         yield _Way(bulge=via - middle)
+    if lift <= 0:                  # no lifted points to go through
+        return
     try:
-        retract = lifted_point(cell, q_end, posture_of(cell, q_end), lift, accept, _TILTS)
-        approach = lifted_point(cell, q_start, posture_of(cell, q_start), lift, accept, _TILTS)
-    except PostError as exc:
+        if cell.multi_axis:
+            retract, approach = (_lifted(cell, q, lift, accept) for q in (q_end, q_start))
+        else:
+            retract = lifted_point(cell, q_end, posture_of(cell, q_end), lift, accept, _TILTS)
+            approach = lifted_point(cell, q_start, posture_of(cell, q_start), lift, accept, _TILTS)
+    except (PostError, _Collides) as exc:
         failures.append(str(exc))
         return
+    dof = cell.robot_dof
     yield _Way(corners=(retract, approach))
-    yield _Way(corners=(retract, np.append(retract[:-1], approach[-1]), approach))   # the part turns first
-    yield _Way(corners=(retract, np.append(approach[:-1], retract[-1]), approach))   # the robot first
+    # The part (every redundant axis: the positioner's, the track) first, then the robot; and the other way.
+    yield _Way(corners=(retract, np.concatenate([retract[:dof], approach[dof:]]), approach))
+    yield _Way(corners=(retract, np.concatenate([approach[:dof], retract[dof:]]), approach))
     for via in _vias(cell, retract, approach):
         yield _Way(corners=(retract, via, approach))
 
@@ -190,13 +205,25 @@ def _vias(cell: Cell, a: np.ndarray, b: np.ndarray) -> list[np.ndarray]:
                 via[4] *= scale
                 out.append(np.clip(via, lim["min"], lim["max"]))
     rng = np.random.default_rng(_VIA_SEED)
-    span = (lim["max"] - lim["min"])[:-1]
+    dof = cell.robot_dof
+    span = (lim["max"] - lim["min"])[:dof]
     for spread in _VIA_SPREAD:
-        for offset in rng.uniform(-1.0, 1.0, (_VIA_SAMPLES, cell.robot_dof)):
+        for offset in rng.uniform(-1.0, 1.0, (_VIA_SAMPLES, dof)):
             via = mid.copy()
-            via[:-1] += spread * span * offset
+            via[:dof] += spread * span * offset
             out.append(np.clip(via, lim["min"], lim["max"]))
     return out
+
+
+def _lifted(cell: Cell, q: np.ndarray, lift: float, accept) -> np.ndarray:
+    """Axis values ``lift`` (m) out along the tool axis from the course end q, every axis moved the least
+    (weighted by its velocity limit: :func:`_project`); _Collides when ``accept`` refuses it (a cell of several
+    redundant axes, whose lifted points the programs' :func:`~fiberpost.post.base.lifted_point` does not find)."""
+    lifted = _lift(cell, np.stack([q, q]), q, np.array([0.0, lift]), cell.limit_arrays()["velocity"] ** 2)[1]
+    if accept is not None and not accept(lifted[None])[0]:
+        raise _Collides(f"the point {lift * 1000:.0f} mm out along the tool axis from "
+                        f"{_values(cell, q)} is not clear of collisions")
+    return lifted
 
 
 def _project(cell: Cell, reference: np.ndarray, target: np.ndarray, weight: np.ndarray) -> np.ndarray:
@@ -318,6 +345,8 @@ def _knots(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, way: _Way, lift: 
         def reference(f: np.ndarray) -> np.ndarray:
             return synchronized(f) + np.sin(np.pi * np.asarray(f))[:, None] ** 2 * bulge
 
+        if lift <= 0:
+            return reference(np.linspace(0.0, 1.0, _TRANSFER_KNOTS))
         up_ref, down_ref = reference(LIFT_SHARE * u), reference(1.0 - LIFT_SHARE * u)
         up = _lift(cell, up_ref, q_end, u ** _LIFT_POWER * lift, weight)
         down = _lift(cell, down_ref, q_start, u ** _LIFT_POWER * lift, weight)
@@ -506,7 +535,13 @@ def _clear_corners(q: np.ndarray, cell: Cell, scene: Scene, contact: Scene) -> N
     collides; the spline's own check comes after timing."""
     samples = np.vstack([np.vstack([a, scene.edge_samples(a, b)]) for a, b in zip(q[:-1], q[1:])] + [q[-1:]])
     coarse = samples[::8]
-    _collides(coarse, _in_lift(cell, coarse), scene, contact, lambda k: f"at {np.degrees(coarse[k]).round(2).tolist()} deg")
+    _collides(coarse, _in_lift(cell, coarse), scene, contact, lambda k: f"at {_values(cell, coarse[k])}")
+
+
+def _values(cell: Cell, q: np.ndarray) -> str:
+    """Axis values as messages give them: degrees, mm for a linear axis (:func:`~fiberpost.units.to_user`)."""
+    linear = [a for a, is_linear in zip(cell.axes, cell.linear()) if is_linear]
+    return f"{np.round(to_user_array(cell.axes, q), 2).tolist()} deg" + (f" ({', '.join(linear)} in mm)" if linear else "")
 
 
 def _in_lift(cell: Cell, q: np.ndarray) -> np.ndarray:
