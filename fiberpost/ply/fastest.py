@@ -55,7 +55,7 @@ MU = 1.0e3             # s per metre: the price of a miss of the tool axis or of
 _STEPS = 30
 _RADIUS = 0.1          # the first trust region, per axis: this share of the axis's move (at least _RADIUS_MIN)
 _RADIUS_MIN = 0.02     # rad or m
-_MISS = 1e-5           # m: the tool axis kept to this (a tenth of the usual path tolerance)
+_MISS = 0.25           # of the path tolerance: how far the answer's lift samples may miss the tool axes
 _SHRINK = 0.5          # the trust region after a step refused
 _GROW = 1.5            # and after one taken
 _SETTLED = 1e-4        # relative change of T that ends the steps
@@ -179,10 +179,11 @@ class _Programme:
         rhs = d[near] - np.einsum("sj,sj->s", grad, q_near) - (self.clearance + CLEAR_MARGIN)
         return block, rhs
 
-    def step(self, c: np.ndarray, t_k: float, radius: np.ndarray) -> tuple[np.ndarray, float] | None:
-        """One linear programme about control points c and time t_k: the new control points and T, None when
-        HiGHS finds no answer."""
-        n, p, nc = self.n, self.p, self.nc
+    def _lift_rows(self, c: np.ndarray) -> tuple[list, list, list, list]:
+        """The lifts linearised about control points c: rows on the control points (axis-major) and their
+        right-hand sides, equalities (the two directions across each tool axis: g . q_new = g . q - rel . e)
+        and inequalities (out along it: rel . n + g . (q_new - q) >= 0, and >= lift at the share's end)."""
+        n = self.n
         eq_rows, eq_rhs, up_rows, up_rhs = [], [], [], []
         for rows, origin, normal in self.lifts:
             q = rows @ c
@@ -191,15 +192,22 @@ class _Programme:
             for direction in (*_across(normal), normal):
                 g = jac @ direction                                           # (S, axes)
                 block = sp.hstack([sp.diags(g[:, j]) @ rows for j in range(n)]).tocsr()
-                rhs = np.einsum("sj,sj->s", g, q) - rel @ direction
-                if direction is normal:        # out along the axis: never below the course, lift high at the end
+                linear = np.einsum("sj,sj->s", g, q)
+                if direction is normal:
                     floor = np.zeros(len(q))
                     floor[-1] = self.lift
-                    up_rows.append(-block)          # rel.n + g.(q_new - q) >= floor
-                    up_rhs.append(rel @ direction - np.einsum("sj,sj->s", g, q) - floor)
+                    up_rows.append(-block)
+                    up_rhs.append(rel @ direction - linear - floor)
                 else:
                     eq_rows.append(block)
-                    eq_rhs.append(rhs)
+                    eq_rhs.append(linear - rel @ direction)
+        return eq_rows, eq_rhs, up_rows, up_rhs
+
+    def step(self, c: np.ndarray, t_k: float, radius: np.ndarray) -> tuple[np.ndarray, float] | None:
+        """One linear programme about control points c and time t_k: the new control points and T, None when
+        HiGHS finds no answer."""
+        n, p, nc = self.n, self.p, self.nc
+        eq_rows, eq_rhs, up_rows, up_rhs = self._lift_rows(c)
         if self.gap is not None:
             block, rhs = self._clear_rows(c)
             up_rows.append(block)
@@ -261,23 +269,25 @@ def fastest(cell: Cell, first: Trajectory, lift: float, share: float, gap: Gap |
     t_k = lp.duration(c)
     miss = lp.miss(c)
     merit = t_k + MU * miss
-    best = (t_k, c) if miss <= _MISS else None
+    tolerance = _MISS * cell.path_tolerance
+    best = (t_k, c) if miss <= tolerance else None
     calm = 0
     for _ in range(_STEPS):
         found = lp.step(c, t_k, radius)
         if found is None:
             radius = radius * _SHRINK
             continue
-        t_new, miss_new = lp.duration(found[0]), lp.miss(found[0])
+        trial = found[0]
+        t_new, miss_new = lp.duration(trial), lp.miss(trial)
         if t_new + MU * miss_new >= merit:        # the linearisation misled: a smaller step
             radius = radius * _SHRINK
             continue
         calm = calm + 1 if abs(t_new - t_k) < _SETTLED * t_k else 0
-        c, t_k, miss, merit = found[0], t_new, miss_new, t_new + MU * miss_new
+        c, t_k, miss, merit = trial, t_new, miss_new, t_new + MU * miss_new
         radius = radius * _GROW
-        if miss <= _MISS and (best is None or t_k < best[0]):
+        if miss <= tolerance and (best is None or t_k < best[0]):
             best = (t_k, c)
-        if calm >= 2 and miss <= _MISS:
+        if calm >= 2 and miss <= tolerance:
             break
     if best is None:
         return None

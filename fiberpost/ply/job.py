@@ -161,7 +161,7 @@ def plan_ply(cell: Cell, ply: Ply, options: PlanOptions = PlanOptions(), jobs: i
         "links": [{"from": k + 1, "to": k + 2, "time_s": round(link.duration, 6),
                    "bound_s": round(link.bound, 6), "ratio": round(link.duration / link.bound, 4) if link.bound else None,
                    "knots": link.trajectory.knots, "lift_mm": round(link.lift * 1000, 3),
-                   "chord_mm": round(link.chord * 1000, 3),
+                   "chord_mm": round(link.chord * 1000, 3), "shaped": link.shaped,
                    "clearance_min_mm": None if link.clearance_min is None else round(link.clearance_min * 1000, 3),
                    "pair": link.pair} for k, link in enumerate(links)],
         "linking_bound_s": round(sum(link.bound for link in links), 6),

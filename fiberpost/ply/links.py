@@ -65,8 +65,9 @@ SHAPE_LIFT_SHARE = 0.25  # of the shaped link's time: each end's part along the 
 @dataclass(frozen=True, eq=False)
 class Link:
     """The move from the end of one course to the start of the next, the smallest clearance on it (m; None
-    without collision geometry) and its pair, the lift height (m), the link's lower bound (s) and how far a
-    straight joint move between its knots strays from it at most (m, :func:`chord_deviation`)."""
+    without collision geometry) and its pair, the lift height (m), the link's lower bound (s), how far a
+    straight joint move between its knots strays from it at most (m, :func:`chord_deviation`) and whether it
+    was shaped anew (:func:`~fiberpost.ply.fastest.fastest`)."""
 
     trajectory: Trajectory
     clearance_min: float | None
@@ -74,6 +75,7 @@ class Link:
     lift: float
     bound: float
     chord: float = 0.0
+    shaped: bool = False
 
     @property
     def duration(self) -> float:
@@ -114,11 +116,11 @@ def plan_link(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, scene: Scene |
         failures = []
         for way in _ways(cell, q_end, q_start, lift, accept, failures):
             try:
-                traj, best, pair, chord = _continuous(cell, q_end, q_start, way, lift, scene, contact, bound)
+                traj, best, pair, chord, shaped = _continuous(cell, q_end, q_start, way, lift, scene, contact, bound)
             except _Collides as exc:
                 failures.append(str(exc))
                 continue
-            return Link(traj, best, pair, lift, bound, chord)
+            return Link(traj, best, pair, lift, bound, chord, shaped)
         problems.append(f"lifted {lift * 1000:.0f} mm: {failures[0]} ({len(failures)} ways tried)")
     raise PlanningError(f"link {label}: no clear linking move; " + "; ".join(problems)
                         + "; move the fixture or change the course order")
@@ -372,14 +374,14 @@ def _knots(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, way: _Way, lift: 
 
 def _continuous(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, way: _Way, lift: float,
                 scene: Scene | None, contact: Scene | None,
-                bound: float = 0.0) -> tuple[Trajectory, float | None, str, float]:
+                bound: float = 0.0) -> tuple[Trajectory, float | None, str, float, bool]:
     """One rest-to-rest motion along a way (:func:`_knots`): timed, checked against the limits and the lifts'
     lines (knots added along the lifts until the spline keeps to them), and for collisions (_Collides). A
     smooth way that takes more than SHAPE_ABOVE times the link's ``bound`` is shaped anew by
     :func:`~fiberpost.ply.fastest.fastest` (the first spline kept where the faster one collides). With a
     scene, knots added where a straight joint move between two knots would leave the spline by more than the
     chord budget (:func:`chord_budget`, :func:`chord_deviation`). Returns the trajectory, its clearance and
-    pair, and the chord deviation (m, 0 without a scene)."""
+    pair, the chord deviation (m, 0 without a scene) and whether it was shaped anew."""
     from .fastest import fastest
 
     free = dataclasses.replace(cell, layup_speed=None)
@@ -404,18 +406,19 @@ def _continuous(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, way: _Way, l
         raise _Collides(off[0])
     if collided is not None or traj.duration > SHAPE_ABOVE * bound:
         gap = None if scene is None else _gap(scene, contact)
-        shaped = fastest(cell, traj, lift, SHAPE_LIFT_SHARE, gap, 0.0 if scene is None else scene.clearance)
+        share = SHAPE_LIFT_SHARE if not way.corners else _lift_share(cell, traj, lift)
+        shaped = fastest(cell, traj, lift, share, gap, 0.0 if scene is None else scene.clearance)
         if shaped is not None and (collided is not None or shaped.duration < traj.duration) \
                 and not lift_problems(cell, shaped):
             try:
                 if scene is not None:
                     _clear_corners(shaped.q, cell, scene, contact)
-                return _finished(free, shaped, cell, scene, contact, retime=False)
+                return (*_finished(free, shaped, cell, scene, contact, retime=False), True)
             except _Collides:
                 pass
     if collided is not None:
         raise collided
-    return _finished(free, traj, cell, scene, contact, retime=True)
+    return (*_finished(free, traj, cell, scene, contact, retime=True), False)
 
 
 def _slowed(cell: Cell, traj: Trajectory) -> Trajectory:
@@ -435,6 +438,18 @@ def _slowed(cell: Cell, traj: Trajectory) -> Trajectory:
         times = np.round(traj.t * factor, 6)
         traj = Trajectory(traj.axes, times, traj.task_index, traj.spline()(times / factor)).rounded()
     return traj
+
+
+def _lift_share(cell: Cell, traj: Trajectory, lift: float) -> float:
+    """The share of a link's time in which its TCP gets ``lift`` away from the nearer course end (the larger of
+    its two ends), at least 5 % and at most SHAPE_LIFT_SHARE: a way through corners lifts in its first leg."""
+    from ..check import reached_points
+
+    t = np.linspace(0.0, traj.duration, 401)
+    p = reached_points(cell, traj.spline()(t))
+    up = np.argmax(np.linalg.norm(p - p[0], axis=1) >= lift * 0.999)
+    down = np.argmax(np.linalg.norm(p - p[-1], axis=1)[::-1] >= lift * 0.999)
+    return float(np.clip(max(up, down) / (len(t) - 1), 0.05, SHAPE_LIFT_SHARE))
 
 
 def _gap(scene: Scene, contact: Scene):
