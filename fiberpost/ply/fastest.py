@@ -44,7 +44,7 @@ from ..trajectory import Trajectory
 
 SEGMENTS = 24          # knot segments of a link (fewer where that would make one shorter than MIN_SEGMENT_S)
 SAMPLES = 3            # lift samples per knot segment
-CLEAR_SAMPLES = 4      # clearance samples per knot segment
+CLEAR_SAMPLES = 8      # clearance samples per knot segment
 CLEAR_MARGIN = 0.005   # m: the samples kept this much beyond the clearance (the check samples more densely)
 _GAP_STEP = 1e-4       # rad or m: the distance's gradient by forward differences
 
@@ -55,7 +55,7 @@ MU = 1.0e3             # s per metre: the price of a miss of the tool axis or of
 _STEPS = 30
 _RADIUS = 0.1          # the first trust region, per axis: this share of the axis's move (at least _RADIUS_MIN)
 _RADIUS_MIN = 0.02     # rad or m
-_MISS = 0.25           # of the path tolerance: how far the answer's lift samples may miss the tool axes
+_MISS = 0.5            # of the path tolerance: how far the answer's lift samples may miss the tool axes
 _SHRINK = 0.5          # the trust region after a step refused
 _GROW = 1.5            # and after one taken
 _SETTLED = 1e-4        # relative change of T that ends the steps

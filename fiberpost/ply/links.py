@@ -411,8 +411,6 @@ def _continuous(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, way: _Way, l
         if shaped is not None and (collided is not None or shaped.duration < traj.duration) \
                 and not lift_problems(cell, shaped):
             try:
-                if scene is not None:
-                    _clear_corners(shaped.q, cell, scene, contact)
                 return (*_finished(free, shaped, cell, scene, contact, retime=False), True)
             except _Collides:
                 pass
