@@ -24,9 +24,16 @@ raised (6-axis robots), through midpoints moved by random offsets of growing
 spread (fixed seed: the same input gives the same link); at the cell's
 ``approach_mm``, then 3 and 6 times as high. The first clear way is taken.
 
+A link that takes more than SHAPE_ABOVE times its bound so is shaped anew
+(:func:`fiberpost.ply.fastest.fastest`: the clamped spline on uniform knots
+by sequential linear programming under the same limits, lifts and
+clearance), from the straight way even where that collides, and kept where
+it is faster and passes every check. Every axis of the cell moves in a link:
+the robot's, every positioner axis and a track's.
+
 A link's lower bound is the slowest axis's rest-to-rest time over the
-joint displacement from the one course's end to the next one's start
-(:func:`link_bound`).
+axis displacement from the one course's end to the next one's start
+(:func:`link_bound`; the lifts are not counted).
 """
 
 from __future__ import annotations
