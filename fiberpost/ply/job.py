@@ -88,7 +88,8 @@ class PlyPlan:
     timing_s: dict[str, float] = field(default_factory=dict)
 
 
-RECHOOSE_ROUNDS = 8   # choices of the variants made anew around links that cannot be made
+RECHOOSE_ROUNDS = 8   # choices of the variants made anew around links that cannot be made (or are slow)
+RECHOOSE_ABOVE = 1.3  # a link slower than this many times its bound has the variants around it chosen anew
 
 
 def plan_ply(cell: Cell, ply: Ply, options: PlanOptions = PlanOptions(), jobs: int | None = None,
@@ -119,10 +120,13 @@ def plan_ply(cell: Cell, ply: Ply, options: PlanOptions = PlanOptions(), jobs: i
             progress(len(courses) + min(linked[0], len(courses) - 1), total,
                      f"link {min(linked[0], len(courses) - 1)} of {len(courses) - 1}")
 
-    # A link that cannot be made between the chosen variants is refused and the variants chosen anew, until
-    # every link is made, or no other choice is left, or after RECHOOSE_ROUNDS choices.
+    # A link that cannot be made between the chosen variants, or that takes more than RECHOOSE_ABOVE times its
+    # bound (a detour round the part), is refused and the variants chosen anew, until no link is left so, or
+    # no other choice is left, or after RECHOOSE_ROUNDS choices; the choice whose links are all made and take
+    # the least time together is kept (laying takes as long whatever the variants).
     made: dict[tuple, Link | str] = {}
     refused: set[tuple] = set()
+    best = None
     rounds = 0
     while True:
         keys = [(k, chosen[k], chosen[k + 1]) for k in range(len(courses) - 1)]
@@ -130,14 +134,22 @@ def plan_ply(cell: Cell, ply: Ply, options: PlanOptions = PlanOptions(), jobs: i
         for k, found in zip(todo, _plan_links(cell, courses, todo, scene, local_jobs, link_done)):
             made[keys[k]] = found
         failed = [key for key in keys if isinstance(made[key], str)]
-        if not failed or all(key in refused for key in failed) or rounds == RECHOOSE_ROUNDS:
+        if not failed:
+            linking = sum(made[key].duration for key in keys)
+            if best is None or linking < best[0]:
+                best = (linking, courses, keys)
+        slow = [key for key in keys if not isinstance(made[key], str)
+                and made[key].duration > RECHOOSE_ABOVE * made[key].bound]
+        again = [key for key in failed + slow if key not in refused]
+        if not again or rounds == RECHOOSE_ROUNDS:
             break
         rounds += 1
-        refused.update(failed)
+        refused.update(again)
         courses, chosen = neighbourly(cell, ply, planned, options, local_jobs, frozenset(refused), memo)
-    if failed:
+    if best is None:
         raise PlanningError(f"{len(failed)} of {len(keys)} links cannot be made clear; nothing written:\n"
                             + "\n".join(f"  {made[key]}" for key in failed))
+    _, courses, keys = best
     links = tuple(_scaled_link(made[key], options.speed_scale) for key in keys)
     pieces: list[Trajectory] = []
     for k, course in enumerate(courses):
