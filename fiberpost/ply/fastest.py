@@ -48,17 +48,18 @@ CLEAR_SAMPLES = 8      # clearance samples per knot segment
 CLEAR_MARGIN = 0.005   # m: the samples kept this much beyond the clearance (the check samples more densely)
 _GAP_STEP = 1e-4       # rad or m: the distance's gradient by forward differences
 
-Gap = Callable[[np.ndarray, np.ndarray], np.ndarray]
-"""The smallest distance (m) between the cell's bodies at axis values (N, axes), the roller's contact with the
-part allowed where the mask (N,) is true."""
-MU = 1.0e3             # s per metre: the price of a miss of the tool axis or of the lift height
-_STEPS = 30
+MU = 1.0e3             # s per metre: the price of a miss of the tool axis, the lift height or the clearance
+_STEPS = 30            # linear programmes at most
 _RADIUS = 0.1          # the first trust region, per axis: this share of the axis's move (at least _RADIUS_MIN)
 _RADIUS_MIN = 0.02     # rad or m
 _MISS = 0.5            # of the path tolerance: how far the answer's lift samples may miss the tool axes
 _SHRINK = 0.5          # the trust region after a step refused
 _GROW = 1.5            # and after one taken
 _SETTLED = 1e-4        # relative change of T that ends the steps
+
+Gap = Callable[[np.ndarray, np.ndarray], np.ndarray]
+"""The smallest distance (m) between the cell's bodies at axis values (N, axes), the roller's contact with the
+part allowed where the mask (N,) is true."""
 
 
 def _basis(u: np.ndarray, d: int) -> np.ndarray:
