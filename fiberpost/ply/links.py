@@ -24,9 +24,16 @@ raised (6-axis robots), through midpoints moved by random offsets of growing
 spread (fixed seed: the same input gives the same link); at the cell's
 ``approach_mm``, then 3 and 6 times as high. The first clear way is taken.
 
+A link that takes more than SHAPE_ABOVE times its bound so is shaped anew
+(:func:`fiberpost.ply.fastest.fastest`: the clamped spline on uniform knots
+by sequential linear programming under the same limits, lifts and
+clearance), from the straight way even where that collides, and kept where
+it is faster and passes every check. Every axis of the cell moves in a link:
+the robot's, every positioner axis and a track's.
+
 A link's lower bound is the slowest axis's rest-to-rest time over the
-joint displacement from the one course's end to the next one's start
-(:func:`link_bound`).
+axis displacement from the one course's end to the next one's start
+(:func:`link_bound`; the lifts are not counted).
 """
 
 from __future__ import annotations
@@ -38,12 +45,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..cell import Cell
-from ..check import check_trajectory, lift_problems
+from ..check import check_trajectory, lift_problems, segment_extrema
 from ..collision import Scene, gap_text
 from ..errors import PlanningError
 from ..geometry import rot_x, rot_y
-from ..planning.timing import fit_knots, time_optimal
+from ..planning.timing import FIT_TARGET, MIN_SEGMENT_S, fit_knots, time_optimal
 from ..trajectory import Trajectory
+from ..units import to_user_array
 
 LIFTS = (1.0, 3.0, 6.0)  # lift heights tried, in multiples of approach_mm, in this order
 LIFT_SHARE = 0.12        # of the straight way's time: each end's part bent to rise or descend along the tool axis
@@ -57,13 +65,16 @@ _SLACK_MIN = 0.02     # the slowest axis's share of the bend
 _TRANSFER_KNOTS = 48   # knots of the straight way between its lifts, their ends included
 _PROJECT_TOL = 1e-8      # m
 _JACOBIAN_STEP = 1e-7    # rad
+SHAPE_ABOVE = 1.1        # a smooth way's link slower than this many times its bound is shaped anew (fastest)
+SHAPE_LIFT_SHARE = 0.25  # of the shaped link's time: each end's part along the tool axis
 
 
 @dataclass(frozen=True, eq=False)
 class Link:
     """The move from the end of one course to the start of the next, the smallest clearance on it (m; None
-    without collision geometry) and its pair, the lift height (m), the link's lower bound (s) and how far a
-    straight joint move between its knots strays from it at most (m, :func:`chord_deviation`)."""
+    without collision geometry) and its pair, the lift height (m), the link's lower bound (s), how far a
+    straight joint move between its knots strays from it at most (m, :func:`chord_deviation`) and whether it
+    was shaped anew (:func:`~fiberpost.ply.fastest.fastest`)."""
 
     trajectory: Trajectory
     clearance_min: float | None
@@ -71,6 +82,7 @@ class Link:
     lift: float
     bound: float
     chord: float = 0.0
+    shaped: bool = False
 
     @property
     def duration(self) -> float:
@@ -94,7 +106,7 @@ def plan_link(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, scene: Scene |
     """The link from a course's last knot ``q_end`` to the next course's first knot ``q_start`` (axis values,
     rad). ``label`` names the two courses in errors. Raises PlanningError when every way collides or the lifted
     points cannot be reached."""
-    if cell.approach <= 0:
+    if cell.approach <= 0 and not in_plane(cell):
         raise PlanningError(f"link {label}: the cell's [process] approach_mm is {cell.approach * 1000:g}; linking "
                             "courses needs the head lifted off the part (approach_mm > 0)")
     problems = []
@@ -106,19 +118,26 @@ def plan_link(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, scene: Scene |
 
     accept = None if scene is None else clear
     bound = link_bound(cell, q_end, q_start)
-    for factor in LIFTS:
+    for factor in LIFTS if cell.approach > 0 else (0.0,):
         lift = factor * cell.approach
         failures = []
         for way in _ways(cell, q_end, q_start, lift, accept, failures):
             try:
-                traj, best, pair, chord = _continuous(cell, q_end, q_start, way, lift, scene, contact)
+                traj, best, pair, chord, shaped = _continuous(cell, q_end, q_start, way, lift, scene, contact, bound)
             except _Collides as exc:
                 failures.append(str(exc))
                 continue
-            return Link(traj, best, pair, lift, bound, chord)
+            return Link(traj, best, pair, lift, bound, chord, shaped)
         problems.append(f"lifted {lift * 1000:.0f} mm: {failures[0]} ({len(failures)} ways tried)")
     raise PlanningError(f"link {label}: no clear linking move; " + "; ".join(problems)
                         + "; move the fixture or change the course order")
+
+
+def in_plane(cell: Cell) -> bool:
+    """A planar arm (``ik = "planar2r"``) without an approach: it cannot leave its plane, so its links have no
+    lifts; they run in the plane from rest to rest (collision-checked, the roller against the part all the
+    way)."""
+    return cell.ik == "planar2r" and cell.approach <= 0
 
 
 class _Collides(Exception):
@@ -150,15 +169,22 @@ def _ways(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, lift: float, accep
     middle = (q_end + q_start) / 2
     for via in _vias(cell, q_end, q_start):
         yield _Way(bulge=via - middle)
+    if lift <= 0:                  # no lifted points to go through
+        return
     try:
-        retract = lifted_point(cell, q_end, posture_of(cell, q_end), lift, accept, _TILTS)
-        approach = lifted_point(cell, q_start, posture_of(cell, q_start), lift, accept, _TILTS)
-    except PostError as exc:
+        if cell.multi_axis:
+            retract, approach = (_lifted(cell, q, lift, accept) for q in (q_end, q_start))
+        else:
+            retract = lifted_point(cell, q_end, posture_of(cell, q_end), lift, accept, _TILTS)
+            approach = lifted_point(cell, q_start, posture_of(cell, q_start), lift, accept, _TILTS)
+    except (PostError, _Collides) as exc:
         failures.append(str(exc))
         return
+    dof = cell.robot_dof
     yield _Way(corners=(retract, approach))
-    yield _Way(corners=(retract, np.append(retract[:-1], approach[-1]), approach))   # the part turns first
-    yield _Way(corners=(retract, np.append(approach[:-1], retract[-1]), approach))   # the robot first
+    # The part (every redundant axis: the positioner's, the track) first, then the robot; and the other way.
+    yield _Way(corners=(retract, np.concatenate([retract[:dof], approach[dof:]]), approach))
+    yield _Way(corners=(retract, np.concatenate([approach[:dof], retract[dof:]]), approach))
     for via in _vias(cell, retract, approach):
         yield _Way(corners=(retract, via, approach))
 
@@ -188,13 +214,25 @@ def _vias(cell: Cell, a: np.ndarray, b: np.ndarray) -> list[np.ndarray]:
                 via[4] *= scale
                 out.append(np.clip(via, lim["min"], lim["max"]))
     rng = np.random.default_rng(_VIA_SEED)
-    span = (lim["max"] - lim["min"])[:-1]
+    dof = cell.robot_dof
+    span = (lim["max"] - lim["min"])[:dof]
     for spread in _VIA_SPREAD:
-        for offset in rng.uniform(-1.0, 1.0, (_VIA_SAMPLES, cell.robot_dof)):
+        for offset in rng.uniform(-1.0, 1.0, (_VIA_SAMPLES, dof)):
             via = mid.copy()
-            via[:-1] += spread * span * offset
+            via[:dof] += spread * span * offset
             out.append(np.clip(via, lim["min"], lim["max"]))
     return out
+
+
+def _lifted(cell: Cell, q: np.ndarray, lift: float, accept) -> np.ndarray:
+    """Axis values ``lift`` (m) out along the tool axis from the course end q, every axis moved the least
+    (weighted by its velocity limit: :func:`_project`); _Collides when ``accept`` refuses it (a cell of several
+    redundant axes, whose lifted points the programs' :func:`~fiberpost.post.base.lifted_point` does not find)."""
+    lifted = _lift(cell, np.stack([q, q]), q, np.array([0.0, lift]), cell.limit_arrays()["velocity"] ** 2)[1]
+    if accept is not None and not accept(lifted[None])[0]:
+        raise _Collides(f"the point {lift * 1000:.0f} mm out along the tool axis from "
+                        f"{_values(cell, q)} is not clear of collisions")
+    return lifted
 
 
 def _project(cell: Cell, reference: np.ndarray, target: np.ndarray, weight: np.ndarray) -> np.ndarray:
@@ -316,6 +354,8 @@ def _knots(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, way: _Way, lift: 
         def reference(f: np.ndarray) -> np.ndarray:
             return synchronized(f) + np.sin(np.pi * np.asarray(f))[:, None] ** 2 * bulge
 
+        if lift <= 0:
+            return reference(np.linspace(0.0, 1.0, _TRANSFER_KNOTS))
         up_ref, down_ref = reference(LIFT_SHARE * u), reference(1.0 - LIFT_SHARE * u)
         up = _lift(cell, up_ref, q_end, u ** _LIFT_POWER * lift, weight)
         down = _lift(cell, down_ref, q_start, u ** _LIFT_POWER * lift, weight)
@@ -340,26 +380,103 @@ def _knots(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, way: _Way, lift: 
 
 
 def _continuous(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, way: _Way, lift: float,
-                scene: Scene | None, contact: Scene | None) -> tuple[Trajectory, float | None, str, float]:
+                scene: Scene | None, contact: Scene | None,
+                bound: float = 0.0) -> tuple[Trajectory, float | None, str, float, bool]:
     """One rest-to-rest motion along a way (:func:`_knots`): timed, checked against the limits and the lifts'
-    lines (knots added along the lifts until the spline keeps to them), and for collisions (_Collides); with a
-    scene, knots added where a straight joint move between two knots would leave the spline by more than
-    the chord budget (:func:`chord_budget`, :func:`chord_deviation`). Returns the trajectory, its clearance and pair, and the chord
-    deviation (m, 0 without a scene)."""
+    lines (knots added along the lifts until the spline keeps to them), and for collisions (_Collides). A
+    smooth way that takes more than SHAPE_ABOVE times the link's ``bound`` is shaped anew by
+    :func:`~fiberpost.ply.fastest.fastest` (the first spline kept where the faster one collides). With a
+    scene, knots added where a straight joint move between two knots would leave the spline by more than the
+    chord budget (:func:`chord_budget`, :func:`chord_deviation`). Returns the trajectory, its clearance and
+    pair, the chord deviation (m, 0 without a scene) and whether it was shaped anew."""
+    from .fastest import fastest
+
     free = dataclasses.replace(cell, layup_speed=None)
     lim = cell.limit_arrays()
+    collided = None
     for lift_knots in _LIFT_KNOTS:
         q = _knots(cell, q_end, q_start, way, lift, lift_knots)
         if np.any(q < lim["min"]) or np.any(q > lim["max"]):
             raise _Collides("the way leaves the joint limits")
         if scene is not None:
-            _clear_corners(q, cell, scene, contact)
+            try:
+                _clear_corners(q, cell, scene, contact)
+            except _Collides as exc:
+                if way.corners or way.bulge is not None:
+                    raise
+                collided = exc             # the straight way: shaped clear of it below, if it can be
         traj = _timed(free, q)
         off = lift_problems(cell, traj)
         if not off:
             break
     else:
         raise _Collides(off[0])
+    if collided is not None or traj.duration > SHAPE_ABOVE * bound:
+        gap = None if scene is None else _gap(scene, contact)
+        share = SHAPE_LIFT_SHARE if not way.corners else _lift_share(cell, traj, lift)
+        shaped = fastest(cell, traj, lift, share, gap, 0.0 if scene is None else scene.clearance)
+        if shaped is not None and (collided is not None or shaped.duration < traj.duration) \
+                and not lift_problems(cell, shaped):
+            try:
+                return (*_finished(free, shaped, cell, scene, contact, retime=False), True)
+            except _Collides:
+                pass
+    if collided is not None:
+        raise collided
+    return (*_finished(free, traj, cell, scene, contact, retime=True), False)
+
+
+def _slowed(cell: Cell, traj: Trajectory) -> Trajectory:
+    """The trajectory slowed uniformly in time (every knot time times f: velocities / f, accelerations / f^2)
+    until its worst velocity ratio and the square root of its worst acceleration ratio are at most
+    FIT_TARGET, its knot times and values rounded as written."""
+    lim = cell.limit_arrays()
+    for _ in range(4):
+        ext = segment_extrema(traj)
+        velocity = np.maximum(np.abs(ext["velocity"][0]), np.abs(ext["velocity"][1])) / lim["velocity"]
+        acceleration = np.maximum(np.abs(ext["acceleration"][0]), np.abs(ext["acceleration"][1])) / lim["acceleration"]
+        worst = max(float(velocity.max()), math.sqrt(float(acceleration.max())))
+        if worst <= FIT_TARGET:
+            break
+        factor = (worst / FIT_TARGET) * (1 + 1e-6)
+        # The slowed spline's own points at knot times on whole microseconds, so that writing them moves nothing.
+        times = np.round(traj.t * factor, 6)
+        traj = Trajectory(traj.axes, times, traj.task_index, traj.spline()(times / factor)).rounded()
+    return traj
+
+
+def _lift_share(cell: Cell, traj: Trajectory, lift: float) -> float:
+    """The share of a link's time in which its TCP gets ``lift`` away from the nearer course end (the larger of
+    its two ends), at least 5 % and at most SHAPE_LIFT_SHARE: a way through corners lifts in its first leg."""
+    from ..check import reached_points
+
+    t = np.linspace(0.0, traj.duration, 401)
+    p = reached_points(cell, traj.spline()(t))
+    up = np.argmax(np.linalg.norm(p - p[0], axis=1) >= lift * 0.999)
+    down = np.argmax(np.linalg.norm(p - p[-1], axis=1)[::-1] >= lift * 0.999)
+    return float(np.clip(max(up, down) / (len(t) - 1), 0.05, SHAPE_LIFT_SHARE))
+
+
+def _gap(scene: Scene, contact: Scene):
+    """The smallest distance between the bodies at axis values q (N, axes), the roller's contact with the part
+    allowed where ``in_lift`` (N,) (exact below three times the clearance)."""
+    cutoff = 3 * scene.clearance
+
+    def gap(q: np.ndarray, in_lift: np.ndarray) -> np.ndarray:
+        out = np.empty(len(q))
+        for which, mask in ((contact, in_lift), (scene, ~in_lift)):
+            if mask.any():
+                out[mask] = which.distances(q[mask], cutoff=cutoff)[0]
+        return out
+
+    return gap
+
+
+def _finished(free: Cell, traj: Trajectory, cell: Cell, scene: Scene | None, contact: Scene | None,
+              retime: bool) -> tuple[Trajectory, float | None, str, float]:
+    """A timed link with knots added until straight joint moves between them keep to the chord budget (the
+    spline's own midpoints: re-timed by TOPP-RA with ``retime``, else at the midpoint times, which leaves
+    the clamped spline as it was), checked against every limit and for collisions (_Collides)."""
     chord = 0.0
     if scene is not None:
         budget = chord_budget(scene.clearance)
@@ -370,16 +487,28 @@ def _continuous(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, way: _Way, l
                 break
             # The spline's own midpoints where the chord strays: the same curve, in more and shorter moves.
             wide = np.flatnonzero(deviation > budget)
-            middles = traj.spline()((traj.t[wide] + traj.t[wide + 1]) / 2)
-            traj = _timed(free, np.insert(traj.q, wide + 1, middles, axis=0))
+            # (On whole microseconds: a point of the spline anywhere inside a segment leaves it as it was.)
+            times = np.round((traj.t[wide] + traj.t[wide + 1]) / 2, 6)
+            middles = traj.spline()(times)
+            if retime:
+                traj = _timed(free, np.insert(traj.q, wide + 1, middles, axis=0))
+                continue
+            if np.min(np.diff(traj.t)) / 2 < MIN_SEGMENT_S + 2e-6:
+                raise _Collides("the link's knots cannot be split into moves of 12 ms or more")
+            traj = Trajectory(traj.axes, np.insert(traj.t, wide + 1, times), np.full(traj.knots + len(wide), -1),
+                              np.insert(traj.q, wide + 1, middles, axis=0)).rounded()
         else:
             raise _Collides(f"the straight moves between the link's knots stray {chord * 1000:.1f} mm from its "
                             f"spline, more than {budget * 1000:g} mm")
+        if not retime:
+            traj = _slowed(free, traj)
         off = lift_problems(cell, traj)
         if off:
             raise _Collides(off[0])
     result = check_trajectory(traj, free, None, collision=False)
     if not result.ok:
+        if not retime:              # a shaped link that rounding took over a limit: the first one instead
+            raise _Collides("; ".join(result.violations))
         raise PlanningError("a link breaks the cell's limits (a fiberpost bug; please report): "
                             + "; ".join(result.violations))
     best, pair = (None, "") if scene is None else _clearance(traj, cell, scene, contact)
@@ -426,7 +555,13 @@ def _clear_corners(q: np.ndarray, cell: Cell, scene: Scene, contact: Scene) -> N
     collides; the spline's own check comes after timing."""
     samples = np.vstack([np.vstack([a, scene.edge_samples(a, b)]) for a, b in zip(q[:-1], q[1:])] + [q[-1:]])
     coarse = samples[::8]
-    _collides(coarse, _in_lift(cell, coarse), scene, contact, lambda k: f"at {np.degrees(coarse[k]).round(2).tolist()} deg")
+    _collides(coarse, _in_lift(cell, coarse), scene, contact, lambda k: f"at {_values(cell, coarse[k])}")
+
+
+def _values(cell: Cell, q: np.ndarray) -> str:
+    """Axis values as messages give them: degrees, mm for a linear axis (:func:`~fiberpost.units.to_user`)."""
+    linear = [a for a, is_linear in zip(cell.axes, cell.linear()) if is_linear]
+    return f"{np.round(to_user_array(cell.axes, q), 2).tolist()} deg" + (f" ({', '.join(linear)} in mm)" if linear else "")
 
 
 def _in_lift(cell: Cell, q: np.ndarray) -> np.ndarray:
