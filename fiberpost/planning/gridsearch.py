@@ -134,9 +134,10 @@ def solve_grid_posture(graph: LayeredGraph, posture: int, segment_floor: np.ndar
         exact_nodes = np.zeros(1, dtype=np.int64)
         status = _GRID(n, m, graph.postures, int(sum(graph.turn_counts)), nv, dof, len(dims), graph.packed_values,
                        np.ascontiguousarray(graph.cause), posture, column, inv_v, dims, origin, len(cost), offsets,
-                       cost, beyond, half, np.ascontiguousarray(weights), np.ascontiguousarray(floor), ban_start, np.ascontiguousarray(ban[:, 1]),
-                       np.ascontiguousarray(ban[:, 2]), du, dl, pred, np.empty((m, nv, dof)), np.empty((m, nv, dof)),
-                       np.empty((m, nv), dtype=np.uint8), np.empty((m, nv)), np.empty((m, nv)), exact_nodes)
+                       cost, beyond, half, np.ascontiguousarray(weights), np.ascontiguousarray(floor), ban_start,
+                       np.ascontiguousarray(ban[:, 1]), np.ascontiguousarray(ban[:, 2]), du, dl, pred,
+                       np.empty((m, nv, dof)), np.empty((m, nv, dof)), np.empty((m, nv), dtype=np.uint8),
+                       np.empty((m, nv)), np.empty((m, nv)), exact_nodes)
         if status >= 2:
             raise MemoryError("fp_solve_grid: more than 8 redundant axes or 64 turn variants, or out of memory")
         upper = float(np.min(du)) if status == 0 else math.inf
@@ -213,6 +214,12 @@ def refine_factors(factor: int) -> list[int]:
     while levels[-1] > 1:
         levels.append(max(1, levels[-1] // 3))
     return levels
+
+
+def band_half_width(f_prev: int, f: int) -> int:
+    """The band of a level at step multiple f spans two steps of the level before (f_prev) either side of its
+    path, in this level's steps (at least 2)."""
+    return max(2, math.ceil(2 * f_prev / f))
 
 
 def band_origin(graph: LayeredGraph, k: np.ndarray, fine_counts: np.ndarray, fine_steps: np.ndarray,

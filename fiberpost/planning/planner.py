@@ -24,9 +24,10 @@ from .dp import PostureOptimum, SearchResult, acceleration_ratio, best_of, edge_
 from ..kinematics import posture_names
 from .jitter import SmoothCourse, smooth_course
 from .graph import (ADMISSIBLE, CAUSE_NAMES, COLLISION, JOINT_LIMIT, OUT_OF_REACH, SINGULAR, LayeredGraph, NodeFilter,
-                    build_graph, graph_memory, singularity_kinds)
-from .gridsearch import (FULL_GRID_NODES, REFINE_ROUNDS, GridSearch, band_origin, build_grid_graph, coarse_factor,
-                         grid_counts, refine_factors)
+                    build_graph, graph_memory, node_memory, singularity_kinds)
+from ..units import to_user, unit
+from .gridsearch import (FULL_GRID_NODES, REFINE_ROUNDS, GridSearch, band_half_width, band_origin, build_grid_graph,
+                         coarse_factor, grid_counts, refine_factors)
 from .layers import choose_layers
 from .refine import refine_profile, spline_profile
 from .smoothing import CoursePath, linear_profile, smooth
@@ -196,8 +197,7 @@ def _search_grid(cell: Cell, task: Task, options: PlanOptions, node_filter: Node
                                           factor, coarse_time_s=coarse_time, time_s=coarse_time, exact=False)
     graph, rounds, band = coarse, 0, 0
     for f_prev, f in zip(*(lambda lv: (lv, lv[1:]))(refine_factors(factor))):
-        # The band spans two steps of the previous level either side of its path, in this level's steps.
-        band = max(2, math.ceil(2 * f_prev / f))
+        band = band_half_width(f_prev, f)
         level_counts = grid_counts(cell, steps * f)
         dims = tuple(int(d) for d in np.minimum(2 * band + 1, level_counts))
         origin = band_origin(graph, result.best.k, level_counts, steps * f, band)
@@ -232,12 +232,35 @@ _FRAME_BYTES = 3000
 def _require_graph_memory(cell: Cell, task: Task, layers: int, options: PlanOptions) -> None:
     """Refuse a graph (and course) that would not fit the memory budget, naming the step's setting."""
     step = cell.step if options.step is None else options.step
+    if cell.multi_axis:
+        _require_grid_memory(cell, task, layers, options)
+        return
     need, nodes, samples = graph_memory(cell, layers, step)
     source = ("--step" if options.step is not None
               else f"{cell.path.name} [planning] step_deg =")
     memory.require(need + _FRAME_BYTES * len(task),
                    f"{source} {math.degrees(step):.6g} deg gives {nodes:.3g} nodes ({layers} layers x {samples} "
                    f"q_p samples x {len(posture_names(cell))} postures) for {len(task)} task frames")
+
+
+def _require_grid_memory(cell: Cell, task: Task, layers: int, options: PlanOptions) -> None:
+    """The same for the grid of several redundant axes: the largest graph the search builds at once (the whole
+    grid, or the coarse grid and the bands of a coarse-to-fine search)."""
+    steps = cell.grid_steps(options.step, options.track_step)
+    counts = grid_counts(cell, steps)
+    nodes = int(np.prod(counts))
+    if nodes > FULL_GRID_NODES:
+        factor = coarse_factor(counts)
+        coarse = int(np.prod(grid_counts(cell, steps * factor)))
+        levels = refine_factors(factor)
+        band = max(int(np.prod(np.minimum(2 * band_half_width(f_prev, f) + 1, grid_counts(cell, steps * f))))
+                   for f_prev, f in zip(levels, levels[1:]))
+        nodes = max(coarse, band)
+    need, cells = node_memory(cell, layers, nodes)
+    grid = " x ".join(f"{a} {to_user(a, s):g} {unit(a)}" for a, s in zip(cell.redundant, steps))
+    memory.require(need + _FRAME_BYTES * len(task),
+                   f"the grid {grid} (--step, --track-step) gives {cells:.3g} nodes ({layers} layers x {nodes} "
+                   f"grid nodes x {len(posture_names(cell))} postures) for {len(task)} task frames")
 
 
 def _run_marks(frames: np.ndarray) -> np.ndarray:
