@@ -196,7 +196,8 @@ def _search_grid(cell: Cell, task: Task, options: PlanOptions, node_filter: Node
         return result, coarse, GridSearch(tuple(steps), tuple(int(c) for c in counts), "coarse to fine", nodes,
                                           factor, coarse_time_s=coarse_time, time_s=coarse_time, exact=False)
     graph, rounds, band = coarse, 0, 0
-    for f_prev, f in zip(*(lambda lv: (lv, lv[1:]))(refine_factors(factor))):
+    levels = refine_factors(factor)
+    for f_prev, f in zip(levels, levels[1:]):
         band = band_half_width(f_prev, f)
         level_counts = grid_counts(cell, steps * f)
         dims = tuple(int(d) for d in np.minimum(2 * band + 1, level_counts))
@@ -207,7 +208,8 @@ def _search_grid(cell: Cell, task: Task, options: PlanOptions, node_filter: Node
             nodes += int(level.cause.size)
             found, level = _search_clear(cell, level, options.collision, layers)
             if found.best is None or found.best.time_s > result.best.time_s:
-                break                        # the band holds the path it was centred on: a bug if ever
+                break      # a band round a coarser level's path (rounded onto this grid) may hold none as good
+
             graph, result = level, found
             moved = band_origin(graph, result.best.k, level_counts, steps * f, band)
             if np.array_equal(moved, origin):
@@ -499,7 +501,7 @@ def _plan_course(full_cell: Cell, written: Task, even: SmoothCourse | None, opti
                      best.q[:, :cell.robot_dof], layers, options.singularity_margin)
     # The other core meanwhile: the baselines, and the search from the best constant-rate profile.
     side = Beside(lambda: _side_search(dp, raw, _redundant(cell, best.q), options.smooth, with_baselines,
-                                              options.collision and cell.multi_axis))
+                                       options.collision and cell.multi_axis))
     variants: dict[str, float | None] = {"dp": raw.quick_time()}
     degree = None
     if options.smooth:
