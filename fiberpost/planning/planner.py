@@ -764,7 +764,8 @@ def _reach_hint(cell: Cell, task: Task, graph: LayeredGraph, missing: np.ndarray
     gone = missing[np.all(graph.cause[missing] == OUT_OF_REACH, axis=(1, 2))]
     if gone.size == 0:
         return ""
-    flanges = flange_targets(cell, task.frames[layers[gone]], graph.q_p)                 # (n, m, 4, 4)
+    samples = graph.q_p if graph.grid is None else graph.grid.layer_values(gone)   # (m,) or (n, m, r)
+    flanges = flange_targets(cell, task.frames[layers[gone]], samples)                   # (n, m, 4, 4)
     excess = reach_excess(cell, flanges)                                                  # (n, m) m
     best = np.argmin(excess, axis=1)
     flange = flanges[np.arange(len(gone)), best]
