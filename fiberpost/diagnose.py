@@ -10,7 +10,7 @@ from __future__ import annotations
 import io
 import math
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -73,21 +73,9 @@ def diagnose(cell: Cell, task: Task, step: float | None = None, singularity_marg
     memory.require(one + len(task) * (samples + _FRAME_RECORD_BYTES),
                    f"{source} {math.degrees(step):.6g} deg gives {nodes:.3g} nodes per task frame")
     chunk = int(max(1, min(len(task), memory.current_budget() // _CHUNK_SHARE // max(one, 1))))
-    frames: list[dict[str, Any]] = []
-    image = np.empty((len(task), samples), dtype=np.int8)
-    feasible = np.ones(len(posture_names(cell)), dtype=bool)
-    graph = None
-    for start in range(0, len(task), chunk):
-        rows = slice(start, min(len(task), start + chunk))
-        report(progress, 0.8 * start / len(task), f"frames {start}..{rows.stop - 1}")
-        chunk_task = replace(task, frames=task.frames[rows], feed=None, tows=None)
-        graph = build_graph(cell, chunk_task, step, singularity_margin)
-        graph, pairs = _collisions(cell, graph) if collision else (graph, {})
-        frames += _frame_records(cell, task.frames[rows], graph, pairs, start)
-        cause = graph.cause
-        image[rows] = np.where(np.any(cause == ADMISSIBLE, axis=2), ADMISSIBLE,
-                               np.min(np.where(cause == ADMISSIBLE, 99, cause), axis=2))
-        feasible &= np.all(np.any(cause == ADMISSIBLE, axis=1), axis=0)
+    frames, image, feasible, graph = _examine(
+        cell, task, chunk, samples, collision, progress, "",
+        lambda chunk_task: build_graph(cell, chunk_task, step, singularity_margin), _frame_records)
     failing = [f["index"] for f in frames if f["q_p_admissible_deg"] is None]
     path = None
     search_problem = None
@@ -117,6 +105,28 @@ def diagnose(cell: Cell, task: Task, step: float | None = None, singularity_marg
                "placement": placement_record(task), "part_distance_mm": distance_record(part_distance(cell, task))}
     return Diagnosis(names, q_p_samples(cell.limits[-1].min, cell.limits[-1].max, step), image, frames, path,
                      summary)
+
+
+def _examine(cell: Cell, task: Task, chunk: int, m: int, collision: bool, progress: Progress | None, label: str,
+             build: Callable[[Task], LayeredGraph], records: Callable) -> tuple:
+    """Every frame's graph, a chunk of frames at a time (``build``: the chunk's graph, one-axis or grid), the
+    collisions of its nodes, its frames' records (``records``): the records, the cause image (frames, m), the
+    postures feasible at every frame so far, and the last chunk's graph."""
+    frames: list[dict[str, Any]] = []
+    image = np.empty((len(task), m), dtype=np.int8)
+    feasible = np.ones(len(posture_names(cell)), dtype=bool)
+    graph = None
+    for start in range(0, len(task), chunk):
+        rows = slice(start, min(len(task), start + chunk))
+        report(progress, 0.8 * start / len(task), f"frames {start}..{rows.stop - 1}{label}")
+        graph = build(replace(task, frames=task.frames[rows], feed=None, tows=None))
+        graph, pairs = _collisions(cell, graph) if collision else (graph, {})
+        frames += records(cell, task.frames[rows], graph, pairs, start)
+        cause = graph.cause
+        image[rows] = np.where(np.any(cause == ADMISSIBLE, axis=2), ADMISSIBLE,
+                               np.min(np.where(cause == ADMISSIBLE, 99, cause), axis=2))
+        feasible &= np.all(np.any(cause == ADMISSIBLE, axis=1), axis=0)
+    return frames, image, feasible, graph
 
 
 _FRAME_RECORD_BYTES = 3000
@@ -197,21 +207,9 @@ def diagnose_grid(cell: Cell, task: Task, step: float | None = None, track_step:
                    f"({' x '.join(str(int(c)) for c in counts)} samples x {postures} postures) per task frame")
     chunk = int(max(1, min(len(task), memory.current_budget() // _CHUNK_SHARE // max(one, 1),
                            GRID_PROGRESS_CELLS // (m * postures))))
-    frames: list[dict[str, Any]] = []
-    image = np.empty((len(task), m), dtype=np.int8)
-    feasible = np.ones(postures, dtype=bool)
-    graph = None
-    for start in range(0, len(task), chunk):
-        rows = slice(start, min(len(task), start + chunk))
-        report(progress, 0.8 * start / len(task), f"frames {start}..{rows.stop - 1} x {m} grid nodes")
-        chunk_task = replace(task, frames=task.frames[rows], feed=None, tows=None)
-        graph = build_grid_graph(cell, chunk_task, steps, singularity_margin)
-        graph, pairs = _collisions(cell, graph) if collision else (graph, {})
-        frames += _grid_frame_records(cell, task.frames[rows], graph, pairs, start)
-        cause = graph.cause
-        image[rows] = np.where(np.any(cause == ADMISSIBLE, axis=2), ADMISSIBLE,
-                               np.min(np.where(cause == ADMISSIBLE, 99, cause), axis=2))
-        feasible &= np.all(np.any(cause == ADMISSIBLE, axis=1), axis=0)
+    frames, image, feasible, graph = _examine(
+        cell, task, chunk, m, collision, progress, f" x {m} grid nodes",
+        lambda chunk_task: build_grid_graph(cell, chunk_task, steps, singularity_margin), _grid_frame_records)
     failing = [f["index"] for f in frames if f["admissible_nodes"] == 0]
     path = None
     search_problem = None
