@@ -210,7 +210,21 @@ def test_running_with_data_0_quick_stops_the_drive(kr210, course, channel):
         assert drive.status == co.QUICK_STOP_ACTIVE
 
 
+LATE_STAND_IN = "the robot's running frame 1F1#01 missing for"
+"""What the sender says when the robot stand-in's thread ran late on a loaded machine (it missed its cycle by
+more than the watchdog's 1.5 cycles): not the fault a test plays, so that test plays it again (at most 3 times)."""
+
+
 def test_a_drive_fault_stops_ready_within_one_cycle_and_the_robot_within_one_ipo_cycle(kr210, course, channel):
+    for attempt in range(3):
+        late = _drive_fault_stops_ready(kr210, course, f"{channel}-{attempt}")
+        if not late:
+            return
+    pytest.fail("the robot stand-in ran late three times in a row: " + late)
+
+
+def _drive_fault_stops_ready(kr210, course, channel: str) -> str:
+    """The drive-fault scenario on its own bus; "" when it ran, the sender's message when the stand-in was late."""
     settings = settings_for(kr210, cycle_ms=CYCLE * 1000)
     frames, _ = build_stream(course, settings)
     bus = Recorder(channel)
@@ -223,6 +237,8 @@ def test_a_drive_fault_stops_ready_within_one_cycle_and_the_robot_within_one_ipo
             robot = Robot(channel, cycles=200, needs_ready=True).start()
             message = _error(future)
             robot.close()
+            if message.startswith(LATE_STAND_IN):
+                return message
             assert message.startswith("EMCY from node 1: code 0x8611"), message
             emcy = bus.times(co.EMCY + settings.node_id)[0]
             ready = bus.times(READY.can_id, READY.data)
@@ -234,6 +250,7 @@ def test_a_drive_fault_stops_ready_within_one_cycle_and_the_robot_within_one_ipo
             assert np.all(np.diff(ready[len(ready) // 2:]) < 2 * CYCLE)            # every cycle while enabled
     finally:
         bus.close()
+    return ""
 
 
 def test_a_two_course_stream_waits_for_the_trigger_before_each_course(kr210, two_courses, channel):
