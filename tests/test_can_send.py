@@ -14,13 +14,14 @@ import sys
 import threading
 import time
 import uuid
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import Future
 from pathlib import Path
 
 import can
 import numpy as np
 import pytest
 
+from can_helper import send_in_background, sender_error, wait_for
 from cli_helper import fiberpost
 from fiberpost.canbus import cia402 as co
 from fiberpost.canbus.emulator import DriveEmulator
@@ -68,17 +69,7 @@ def channel() -> str:
 
 def _send(stream, channel: str, trigger_timeout: float = 10.0) -> Future:
     settings, frames, _ = stream
-    pool = ThreadPoolExecutor(1)
-    future = pool.submit(send_to_drive, frames, settings, "virtual", channel, TRIGGER, trigger_timeout)
-    pool.shutdown(wait=False)
-    return future
-
-
-def _wait_for(condition, timeout: float = 5.0) -> None:
-    end = time.perf_counter() + timeout
-    while not condition():
-        assert time.perf_counter() < end, "timed out"
-        time.sleep(0.001)
+    return send_in_background(frames, settings, channel, TRIGGER, trigger_timeout)
 
 
 def _frame(channel: str, can_id: int, data: bytes) -> None:
@@ -86,19 +77,11 @@ def _frame(channel: str, can_id: int, data: bytes) -> None:
         bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False))
 
 
-def _error(future: Future) -> str:
-    with pytest.raises(FiberpostError) as caught:
-        future.result(timeout=10)
-    message = str(caught.value)
-    assert "\n" not in message
-    return message
-
-
 def test_send_holds_the_start_until_the_trigger_then_follows_every_set_point(stream, channel):
     settings, _, targets = stream
     with DriveEmulator(channel, settings.node_id) as drive:
         future = _send(stream, channel)
-        _wait_for(lambda: drive.status == co.OPERATION_ENABLED)
+        wait_for(lambda: drive.status == co.OPERATION_ENABLED)
         time.sleep(0.1)                                    # 25 cycles enabled, waiting for the trigger
         assert not future.done()
         assert len(drive.positions) >= 20 and set(drive.positions) == {targets[0]}
@@ -124,7 +107,7 @@ def test_send_holds_the_start_until_the_trigger_then_follows_every_set_point(str
 def test_a_refused_sdo_write_stops_before_anything_moves_naming_the_object_and_the_abort_code(stream, channel):
     settings, _, _ = stream
     with DriveEmulator(channel, settings.node_id, abort={(co.MODES_OF_OPERATION, 0): 0x06090030}) as drive:
-        message = _error(_send(stream, channel))
+        message = sender_error(_send(stream, channel))
         assert message.startswith("node 1 aborted the SDO download of 0x6060.0 modes of operation = 8: abort code "
                                   "0x06090030, Value range of parameter exceeded; stopped while configuring the "
                                   "drive, before the course")
@@ -135,9 +118,9 @@ def test_a_refused_sdo_write_stops_before_anything_moves_naming_the_object_and_t
 def _stopped_in_the_course(stream, channel: str, drive: DriveEmulator) -> str:
     """Send to the drive, start it with the trigger once it is enabled, and return the error it stopped with."""
     future = _send(stream, channel)
-    _wait_for(lambda: drive.status == co.OPERATION_ENABLED)
+    wait_for(lambda: drive.status == co.OPERATION_ENABLED)
     _frame(channel, 0x1F0, b"\x01")
-    return _error(future)
+    return sender_error(future)
 
 
 def test_a_heartbeat_lost_mid_motion_stops_the_course_with_a_quick_stop_saying_where(long_stream, channel):
@@ -182,7 +165,7 @@ def test_a_drive_that_does_not_enable_is_named_with_its_state(stream, channel):
     """Safe torque off, say: the drive stays switched on; nothing moves and the error names the state wanted."""
     settings, _, _ = stream
     with DriveEmulator(channel, settings.node_id, no_enable=True) as drive:
-        message = _error(_send(stream, channel))
+        message = sender_error(_send(stream, channel))
         assert message.startswith("node 1 did not reach operation enabled (statusword 0x0027 under mask 0x006F) "
                                   "within 1 s of controlword 0x0F; statusword 0x0023"), message
         assert drive.positions == [] and drive.controlwords[-1] == co.QUICK_STOP
@@ -192,10 +175,10 @@ def test_no_trigger_times_out_at_the_start_and_other_frames_do_not_start_it(stre
     settings, _, targets = stream
     with DriveEmulator(channel, settings.node_id) as drive:
         future = _send(stream, channel, trigger_timeout=0.3)
-        _wait_for(lambda: drive.status == co.OPERATION_ENABLED)
+        wait_for(lambda: drive.status == co.OPERATION_ENABLED)
         _frame(channel, 0x1F0, b"\x00")                           # the output off
         _frame(channel, 0x1F1, b"\x01")                           # another identifier
-        message = _error(future)
+        message = sender_error(future)
         time.sleep(0.02)
         assert message == ("no start trigger 1F0#01 on the bus within 0.3 s; stopped while waiting for the start "
                            f"trigger, before the course (set point "
@@ -205,7 +188,7 @@ def test_no_trigger_times_out_at_the_start_and_other_frames_do_not_start_it(stre
 
 
 def test_no_drive_on_the_bus_is_one_error_naming_the_first_write(stream, channel):
-    message = _error(_send(stream, channel))
+    message = sender_error(_send(stream, channel))
     assert message.startswith("node 1 did not answer the SDO download of 0x1017.0 producer heartbeat time = 100 "
                               "(no SDO response within 0.3 s); stopped while configuring the drive")
     assert "quick stop (controlword 0x0002) not confirmed by SDO" in message
@@ -285,7 +268,7 @@ def test_the_cli_sends_to_the_drive_once_triggered(kr210, link, tmp_path, channe
     path.write_text(trajectory_csv(link))
     with DriveEmulator(channel, 1) as drive:
         def trigger() -> None:
-            _wait_for(lambda: drive.status == co.OPERATION_ENABLED)
+            wait_for(lambda: drive.status == co.OPERATION_ENABLED)
             _frame(channel, 0x1F0, b"\x01")
 
         threading.Thread(target=trigger, daemon=True).start()

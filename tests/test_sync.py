@@ -14,13 +14,14 @@ import sys
 import threading
 import time
 import uuid
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import Future
 from pathlib import Path
 
 import can
 import numpy as np
 import pytest
 
+from can_helper import send_in_background, sender_error, wait_for
 from cli_helper import fiberpost
 from fiberpost.canbus import cia402 as co
 from fiberpost.canbus.drift import drift_budget
@@ -148,23 +149,7 @@ class Robot:
 
 
 def _send(frames, settings, channel: str, **options) -> Future:
-    pool = ThreadPoolExecutor(1)
-    future = pool.submit(send_to_drive, frames, settings, "virtual", channel, TRIGGER, 5.0, **options)
-    pool.shutdown(wait=False)
-    return future
-
-
-def _wait_for(condition, timeout: float = 5.0) -> None:
-    end = time.perf_counter() + timeout
-    while not condition():
-        assert time.perf_counter() < end, "timed out"
-        time.sleep(0.001)
-
-
-def _error(future: Future) -> str:
-    with pytest.raises(FiberpostError) as caught:
-        future.result(timeout=10)
-    return str(caught.value)
+    return send_in_background(frames, settings, channel, TRIGGER, 5.0, **options)
 
 
 def test_running_stopping_mid_course_quick_stops_the_drive_within_one_cycle(kr210, course, channel):
@@ -174,9 +159,9 @@ def test_running_stopping_mid_course_quick_stops_the_drive_within_one_cycle(kr21
     try:
         with DriveEmulator(channel, settings.node_id) as drive:
             future = _send(frames, settings, channel, courses=stream_courses(course, settings), running=RUNNING)
-            _wait_for(lambda: drive.status == co.OPERATION_ENABLED)
+            wait_for(lambda: drive.status == co.OPERATION_ENABLED)
             robot = Robot(channel, cycles=100, stop_after=20).start()      # stops 0.08 s into the 0.4 s course
-            message = _error(future)
+            message = sender_error(future)
             robot.close()
             time.sleep(0.02)
             assert message.startswith(f"the robot's running frame {RUNNING} missing for "), message
@@ -198,12 +183,12 @@ def test_running_with_data_0_quick_stops_the_drive(kr210, course, channel):
     frames, _ = build_stream(course, settings)
     with DriveEmulator(channel, settings.node_id) as drive:
         future = _send(frames, settings, channel, courses=stream_courses(course, settings), running=RUNNING)
-        _wait_for(lambda: drive.status == co.OPERATION_ENABLED)
+        wait_for(lambda: drive.status == co.OPERATION_ENABLED)
         robot = Robot(channel, cycles=100).start()
-        _wait_for(lambda: len(drive.positions) > 15)
+        wait_for(lambda: len(drive.positions) > 15)
         with can.Bus(interface="virtual", channel=channel) as bus:
             bus.send(can.Message(arbitration_id=RUNNING.can_id, data=b"\x00", is_extended_id=False))
-        message = _error(future)
+        message = sender_error(future)
         robot.close()
         assert message.startswith("the robot's running frame 1F1#01 came with data 0 (the robot stopped)"), message
         time.sleep(0.02)
@@ -232,10 +217,10 @@ def _drive_fault_stops_ready(kr210, course, channel: str) -> str:
         with DriveEmulator(channel, settings.node_id, emcy_cycles=15) as drive:   # early in the course
             future = _send(frames, settings, channel, courses=stream_courses(course, settings), running=RUNNING,
                            ready=READY)
-            _wait_for(lambda: drive.status == co.OPERATION_ENABLED)
-            _wait_for(lambda: bus.times(READY.can_id, READY.data))
+            wait_for(lambda: drive.status == co.OPERATION_ENABLED)
+            wait_for(lambda: bus.times(READY.can_id, READY.data))
             robot = Robot(channel, cycles=200, needs_ready=True).start()
-            message = _error(future)
+            message = sender_error(future)
             robot.close()
             if message.startswith(LATE_STAND_IN):
                 return message
@@ -261,12 +246,12 @@ def test_a_two_course_stream_waits_for_the_trigger_before_each_course(kr210, two
     second = targets[courses[1].first]                     # course 2's start: the end of the link
     with DriveEmulator(channel, settings.node_id) as drive:
         future = _send(frames, settings, channel, courses=courses)
-        _wait_for(lambda: drive.status == co.OPERATION_ENABLED)
+        wait_for(lambda: drive.status == co.OPERATION_ENABLED)
         with can.Bus(interface="virtual", channel=channel) as bus:
             bus.send(can.Message(arbitration_id=TRIGGER.can_id, data=TRIGGER.data, is_extended_id=False))
             bus.send(can.Message(arbitration_id=TRIGGER.can_id, data=TRIGGER.data, is_extended_id=False))
             # The frame repeated (sync still on) is the same pulse: it does not start course 2.
-            _wait_for(lambda: drive.position == second)
+            wait_for(lambda: drive.position == second)
             reached = len(drive.positions)
             time.sleep(0.3)                                  # 75 cycles: course 2 would be over by now
             assert not future.done()
