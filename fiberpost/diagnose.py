@@ -133,6 +133,23 @@ _FRAME_RECORD_BYTES = 3000
 """Bytes of a frame's record (its dict in diagnose.json) and of its reach measure."""
 
 
+def _causes(graph: LayeredGraph, i: int, kinds: tuple[str, ...]) -> tuple[np.ndarray, dict, dict]:
+    """Frame i's admissible nodes (m, P), their count per posture and the other nodes' causes as
+    diagnose.json records them (a joint limit by axis, a singularity by kind, each only when it drops a node)."""
+    cause = graph.cause[i]
+    ok = cause == ADMISSIBLE
+    limit = {graph.axes[j]: int(np.sum((cause == JOINT_LIMIT) & (graph.limit_axis[i] == j)))
+             for j in range(len(graph.axes))}
+    singular = {kinds[s]: int(np.sum((cause == SINGULAR) & (graph.singularity[i] == s))) for s in range(len(kinds))}
+    by_posture = {graph.posture_names[p]: int(ok[:, p].sum()) for p in range(graph.postures)}
+    return ok, by_posture, {
+        "out_of_reach": int(np.sum(cause == OUT_OF_REACH)),
+        "joint_limit": {k: v for k, v in limit.items() if v},
+        "singularity_margin": {k: v for k, v in singular.items() if v},
+        "collision": int(np.sum(cause == COLLISION)),
+    }
+
+
 def _frame_records(cell: Cell, frames: np.ndarray, graph: LayeredGraph, pairs: dict[int, dict[str, int]],
                    first: int) -> list[dict[str, Any]]:
     """The diagnose.json records of a chunk of frames (numbered from ``first``)."""
@@ -142,21 +159,13 @@ def _frame_records(cell: Cell, frames: np.ndarray, graph: LayeredGraph, pairs: d
     records = []
     for i in range(len(frames)):
         cause = graph.cause[i]                                               # (m, P)
-        ok = cause == ADMISSIBLE
-        limit = {graph.axes[j]: int(np.sum((cause == JOINT_LIMIT) & (graph.limit_axis[i] == j)))
-                 for j in range(len(graph.axes) - 1)}
-        singular = {kinds[s]: int(np.sum((cause == SINGULAR) & (graph.singularity[i] == s))) for s in range(len(kinds))}
+        ok, by_posture, removed = _causes(graph, i, kinds)
         samples = np.flatnonzero(ok.any(axis=1))
         unreachable = np.all(cause == OUT_OF_REACH, axis=1)
         records.append({
             "index": first + i,
-            "admissible_by_posture": {graph.posture_names[p]: int(ok[:, p].sum()) for p in range(graph.postures)},
-            "removed": {
-                "out_of_reach": int(np.sum(cause == OUT_OF_REACH)),
-                "joint_limit": {k: v for k, v in limit.items() if v},
-                "singularity_margin": {k: v for k, v in singular.items() if v},
-                "collision": int(np.sum(cause == COLLISION)),
-            },
+            "admissible_by_posture": by_posture,
+            "removed": removed,
             "collision_pairs": pairs.get(i, {}),
             "collision_q_p_deg": None if not np.any(cause == COLLISION) else
             [round(math.degrees(graph.q_p[k]), 6) for k in np.flatnonzero(np.any(cause == COLLISION, axis=1))[[0, -1]]],
@@ -310,10 +319,7 @@ def _grid_frame_records(cell: Cell, frames: np.ndarray, graph: LayeredGraph, pai
     records = []
     for i in range(len(frames)):
         cause = graph.cause[i]                                                      # (m, P)
-        ok = cause == ADMISSIBLE
-        limit = {graph.axes[j]: int(np.sum((cause == JOINT_LIMIT) & (graph.limit_axis[i] == j)))
-                 for j in range(len(graph.axes))}
-        singular = {kinds[s]: int(np.sum((cause == SINGULAR) & (graph.singularity[i] == s))) for s in range(len(kinds))}
+        ok, by_posture, removed = _causes(graph, i, kinds)
         admissible = ok.any(axis=1)
         unreachable = np.all(cause == OUT_OF_REACH, axis=1)
         excess = None
@@ -321,14 +327,9 @@ def _grid_frame_records(cell: Cell, frames: np.ndarray, graph: LayeredGraph, pai
             excess = reach_excess(cell, flange_targets(cell, frames[i:i + 1], values[unreachable]))[0]
         records.append({
             "index": first + i,
-            "admissible_by_posture": {graph.posture_names[p]: int(ok[:, p].sum()) for p in range(graph.postures)},
+            "admissible_by_posture": by_posture,
             "admissible_nodes": int(admissible.sum()),
-            "removed": {
-                "out_of_reach": int(np.sum(cause == OUT_OF_REACH)),
-                "joint_limit": {k: v for k, v in limit.items() if v},
-                "singularity_margin": {k: v for k, v in singular.items() if v},
-                "collision": int(np.sum(cause == COLLISION)),
-            },
+            "removed": removed,
             "collision_pairs": pairs.get(i, {}),
             "collision_range": _ranges(cell.redundant, values[np.any(cause == COLLISION, axis=1)]),
             "admissible_range": _ranges(cell.redundant, values[admissible]),
