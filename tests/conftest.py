@@ -57,6 +57,14 @@ def irb_traj(irb2400: Cell) -> Trajectory:
     return read_trajectory_csv(SNAPSHOTS / "irb2400-mandrel-trajectory.csv", irb2400.axes)
 
 
+def bundled_paths_absolute(text: str) -> str:
+    """A bundled cell file's text with its paths into the bundled cells' folders made absolute, for a copy
+    written elsewhere (a cell may use another cell's folder: the track cell takes kr210-mandrel's URDF)."""
+    for folder in sorted(p for p in cells_dir().iterdir() if p.is_dir()):
+        text = text.replace(f'"{folder.name}/', f'"{folder.as_posix()}/')
+    return text
+
+
 @pytest.fixture()
 def cell_copy(tmp_path: Path):
     """Write a variant of a bundled cell file next to absolute paths of its URDF and task.
@@ -67,7 +75,7 @@ def cell_copy(tmp_path: Path):
     def make(name: str, replace: dict[str, str] | None = None) -> Path:
         src = cells_dir() / f"{name}.toml"
         text = src.read_text()
-        text = text.replace(f'"{name}/', f'"{(cells_dir() / name).as_posix()}/')
+        text = bundled_paths_absolute(text)
         for old, new in (replace or {}).items():
             assert old in text, f"{old!r} not in {src}"
             text = text.replace(old, new)

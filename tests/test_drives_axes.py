@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from cli_helper import fiberpost
+from conftest import bundled_paths_absolute
 from fiberpost.cellload import load_cell
 from fiberpost.errors import CellError, FiberpostError
 from fiberpost.resources import cells_dir
@@ -52,7 +53,7 @@ def track_cell(folder: Path, name: str, drives: str | None = None, replace: dict
     """kr210-track-mandrel with its drive tables replaced by ``drives`` (default [drive.E1] and [drive.T1]),
     ``replace`` applied, written into ``folder`` with absolute paths to the bundled URDF and task."""
     text = (cells_dir() / "kr210-track-mandrel.toml").read_text()
-    text = text.replace('"kr210-track-mandrel/', f'"{(cells_dir() / "kr210-track-mandrel").as_posix()}/')
+    text = bundled_paths_absolute(text)
     start, end = text.index("[drive."), text.index("[collision]")
     text = text[:start] + (E1_DRIVE + "\n" + T1_DRIVE if drives is None else drives) + "\n" + text[end:]
     for old, new in (replace or {}).items():
