@@ -527,10 +527,14 @@ def _plan_course(full_cell: Cell, written: Task, even: SmoothCourse | None, opti
         variants.update({name: value[0] for name, value in candidates.items()})
         # The quick measure does not see the knots a path needs to stay on the course: build the best few.
         ranked = sorted((c[0], name) for name, c in candidates.items() if c[0] is not None)[:_BUILT_CANDIDATES]
-        if "constant_rate" in candidates and all(name != "constant_rate" for _, name in ranked):
-            ranked.append((candidates["constant_rate"][0], "constant_rate"))   # never slower than that baseline
         report(progress, 0.8, "knots of the best candidates")
         built = {name: _build(candidates[name][1]) for _, name in ranked}
+        # Never slower than the constant-rate baseline: the side search built that path already; built here
+        # too only when its trajectory beat every candidate's.
+        rate_built = found["baselines"].get("constant_rate_positioner_s")
+        if ("constant_rate" in candidates and "constant_rate" not in built and rate_built is not None
+                and rate_built < min(b[0].duration for b in built.values())):
+            built["constant_rate"] = _build(candidates["constant_rate"][1])
         candidates["dp"] = (variants["dp"], raw)
     else:
         retimed = None
