@@ -134,7 +134,8 @@ class PlanarParameters:
 
 @dataclass(frozen=True)
 class Part:
-    """The workpiece on the positioner; a cylinder lies along workpiece X from 0 to length.
+    """The workpiece on the positioner; a cylinder lies along workpiece X from 0 to length; a sphere (a dome
+    on a table, its lower half standing for the table) is centred on the workpiece origin (length = radius).
 
     A mesh part (an STL file in the workpiece frame, ``mesh_scale`` metres per
     file unit) has as radius and length those of the smallest such cylinder
@@ -757,7 +758,7 @@ def _parse_robot(r: _Reader) -> _Robot:
 
 
 def _parse_part(r: _Reader, part_table: dict[str, Any]) -> Part | None:
-    """[part]: a cylinder, or a mesh whose size is the mesh's."""
+    """[part]: a cylinder, a sphere, or a mesh whose size is the mesh's."""
     if not part_table:
         return None
     shape = r.string(part_table, "part", "shape")
@@ -767,6 +768,11 @@ def _parse_part(r: _Reader, part_table: dict[str, Any]) -> Part | None:
             radius=r.number(part_table, "part", "radius", positive=True) / 1000.0,
             length=r.number(part_table, "part", "length", positive=True) / 1000.0,
         )
+    if shape == "sphere":
+        if "length" in part_table:
+            raise r.fail("[part] length", "a sphere part has a radius only; remove the key")
+        radius = r.number(part_table, "part", "radius", positive=True) / 1000.0
+        return Part(shape=shape, radius=radius, length=radius)
     if shape == "mesh":
         for key in ("radius", "length"):
             if key in part_table:
@@ -775,7 +781,7 @@ def _parse_part(r: _Reader, part_table: dict[str, Any]) -> Part | None:
         vertices = read_stl(mesh_path, scale).vertices
         return Part(shape, float(np.max(np.hypot(vertices[:, 1], vertices[:, 2]))),
                     float(max(np.max(vertices[:, 0]), 0.0)), mesh_path, scale)
-    raise r.fail("[part] shape", f"unknown shape {shape!r} (known: cylinder, mesh)")
+    raise r.fail("[part] shape", f"unknown shape {shape!r} (known: cylinder, sphere, mesh)")
 
 
 def _inertia(r: _Reader, tool: dict[str, Any]) -> tuple[float, float, float]:

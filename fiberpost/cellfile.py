@@ -628,7 +628,8 @@ def describe(cell) -> tuple[list[str], list[str]]:
     if cell.part is not None:
         part = cell.part
         lines.append(f"part: {part.shape}" + (f" {part.mesh.name}" if part.mesh is not None else "")
-                     + f", radius {part.radius * 1000:g} mm, length {part.length * 1000:g} mm")
+                     + f", radius {part.radius * 1000:g} mm"
+                     + (f", length {part.length * 1000:g} mm" if part.shape != "sphere" else ""))
     if cell.head is not None:
         h = cell.head
         lines.append(f"head: {h.tows} tows of {h.tow_width * 1000:g} mm; knife {h.cut_to_nip * 1000:g} mm and feed "

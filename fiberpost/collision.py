@@ -471,6 +471,8 @@ def scene_for(cell: Cell) -> Scene | None:
         # Along workpiece X from 0 to length; fcl's cylinder is along its Z, centred.
         local = transform(rot_y(math.pi / 2), [part.length / 2, 0, 0])
         obstacles.append(_body("part", "workpiece", local, "cylinder", {"radius": part.radius, "length": part.length}))
+    elif part is not None and part.shape == "sphere":
+        obstacles.append(_body("part", "workpiece", np.eye(4), "sphere", {"radius": part.radius}))
     elif part is not None and part.shape == "mesh":
         obstacles.append(_body("part", "workpiece", np.eye(4), "mesh",
                                {"triangles": read_stl(part.mesh, part.mesh_scale).triangles}))

@@ -29,7 +29,8 @@ def nearest_on_part(part: Part, points: np.ndarray) -> Nearest:
 
     The cylinder (along workpiece X, radius r): distance | |(y, z)| - r |,
     normal (0, y, z) / |(y, z)|; its end faces are not lay-up surface and are
-    left out. A mesh: the nearest triangle (:func:`nearest_triangle`), its
+    left out. The sphere (centre the workpiece origin): distance | |p| - r |, normal p / |p|. A mesh: the
+    nearest triangle (:func:`nearest_triangle`), its
     normal by the STL's winding (counter-clockwise seen from outside), turned
     for every triangle when the mesh's signed volume is negative (wound the
     other way round throughout).
@@ -41,6 +42,10 @@ def nearest_on_part(part: Part, points: np.ndarray) -> Nearest:
         on_axis = across < 1e-12
         normal[~on_axis, 1:] = points[~on_axis, 1:] / across[~on_axis, None]
         return Nearest(np.abs(across - part.radius), normal)
+    if part.shape == "sphere":
+        size = np.linalg.norm(points, axis=-1)
+        normal = np.divide(points, size[:, None], out=np.zeros_like(points), where=size[:, None] > 1e-12)
+        return Nearest(np.abs(size - part.radius), normal)
     triangles = read_stl(part.mesh, part.mesh_scale).triangles
     distance, index = nearest_triangle(triangles, points)
     return Nearest(distance, outward_normals(triangles)[index])

@@ -6,6 +6,7 @@ import math
 import time
 from collections import Counter
 from dataclasses import dataclass, field, replace
+from typing import Callable
 
 import numpy as np
 
@@ -490,15 +491,20 @@ def _plan(cell: Cell, written: Task, options: PlanOptions, node_filter: NodeFilt
 
 
 def _plan_course(full_cell: Cell, written: Task, even: SmoothCourse | None, options: PlanOptions,
-                 node_filter: NodeFilter | None, with_baselines: bool, progress: Progress | None) -> Plan:
-    """:func:`_plan` along the course as written (``even`` None) or along its smooth course."""
+                 node_filter: NodeFilter | None, with_baselines: bool, progress: Progress | None,
+                 searched: DPPlan | None = None) -> Plan:
+    """:func:`_plan` along the course as written (``even`` None) or along its smooth course. Where every
+    smoothed candidate's trajectory collides (the DP path keeps the clearance by a hair, and the candidates run
+    off it), the candidates are searched again with the clearance as a condition of each (``searched``: the
+    DP plan of that first round, whose baselines stand)."""
     cell, task = (full_cell, written) if even is None else (even.cell, even.task)
-    dp = plan_dp(cell, task, options, node_filter, scaled(progress, 0.0, 0.4))
+    dp = searched if searched is not None else plan_dp(cell, task, options, node_filter, scaled(progress, 0.0, 0.4))
     t1 = time.perf_counter()
     best = dp.best
     layers = dp.layers
     raw = CoursePath(cell, task, best.posture, linear_profile(task.fraction(layers), _redundant(cell, best.q)),
-                     best.q[:, :cell.robot_dof], layers, options.singularity_margin)
+                     best.q[:, :cell.robot_dof], layers, options.singularity_margin,
+                     _clear_test(cell) if searched is not None else None)
     # The other core meanwhile: the baselines, and the search from the best constant-rate profile.
     side = Beside(lambda: _side_search(dp, raw, _redundant(cell, best.q), options.smooth, with_baselines,
                                        options.collision and cell.multi_axis))
@@ -509,7 +515,7 @@ def _plan_course(full_cell: Cell, written: Task, even: SmoothCourse | None, opti
         smoothed = smooth(raw, _redundant(cell, best.q))
         degree = smoothed.degree
         candidates = {"dp_smoothed": (smoothed.times[degree], smoothed.path)}
-        floored = _floor_variant(cell, task, dp, options)
+        floored = _floor_variant(cell, task, dp, options, raw.clear)
         if floored is not None:
             candidates["dp_floor_smoothed"] = floored
         start = min(candidates.values(), key=lambda c: c[0])[1]
@@ -557,6 +563,13 @@ def _plan_course(full_cell: Cell, written: Task, even: SmoothCourse | None, opti
         if not collisions:
             break
     chosen = candidates[method][1]
+    if searched is None and options.collision and method == "dp" and len(built) > 1:
+        clear = _plan_course(full_cell, written, even, options, node_filter, False, None, dp)
+        if clear.method != "dp" and (collisions or clear.trajectory.duration < trajectory.duration):
+            variants.update({f"{name}_clear": value for name, value in clear.variants.items() if name != "dp"})
+            trajectory, chosen, method, degree, deviation = (clear.trajectory, clear.path, f"{clear.method}_clear",
+                                                             clear.smoothing_degree, clear.path_deviation_max)
+            result, collisions = clear.check, []
     if collisions:
         raise PlanningError(f"the planned trajectory would collide: {collisions[0]}; the collision-free nodes "
                             "(eq. 9) leave no clear path between them: move the fixture, or run fiberpost diagnose")
@@ -580,6 +593,14 @@ def _plan_course(full_cell: Cell, written: Task, even: SmoothCourse | None, opti
     timing.update({"smooth": t2 - t1, "time": t3 - t2})  # "smooth" includes building the best candidates
     return Plan(dp, trajectory, result, chosen, method, degree, variants, found_baselines, deviation, timing,
                 even)
+
+
+def _clear_test(cell: Cell) -> Callable[[np.ndarray], np.ndarray] | None:
+    """Whether axis values (N, axes) keep the cell's collision clearance (None without collision geometry)."""
+    scene = scene_for(cell)
+    if scene is None:
+        return None
+    return lambda q: scene.distances(q, cutoff=scene.clearance)[0] >= scene.clearance
 
 
 def _rows_as_written(trajectory: Trajectory, smoothed: SmoothCourse) -> Trajectory:
@@ -640,7 +661,7 @@ def _build(path: CoursePath):
     return build_trajectory(path.cell, path.task, path, path.layers)
 
 
-def _floor_variant(cell: Cell, task: Task, dp: DPPlan, options: PlanOptions):
+def _floor_variant(cell: Cell, task: Task, dp: DPPlan, options: PlanOptions, clear=None):
     """DP with the lay-up floor on every segment's time (the course between two layers at its lay-up speed),
     then smoothed (or None)."""
     limits = segment_speed_limits(cell.layup_speed, task)
@@ -652,7 +673,7 @@ def _floor_variant(cell: Cell, task: Task, dp: DPPlan, options: PlanOptions):
     if optimum.time_s is None:
         return None
     raw = CoursePath(cell, task, optimum.posture, linear_profile(task.fraction(dp.layers), _redundant(cell, optimum.q)),
-                     optimum.q[:, :cell.robot_dof], dp.layers, options.singularity_margin)
+                     optimum.q[:, :cell.robot_dof], dp.layers, options.singularity_margin, clear)
     try:
         smoothed = smooth(raw, _redundant(cell, optimum.q))
     except PlanningError:

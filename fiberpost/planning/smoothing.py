@@ -37,7 +37,9 @@ class CoursePath:
     """A geometric path along the course: a q_p profile, the posture, and the DP path as reference for turns.
 
     ``layers`` (L,): the task frames of the search's layers, where ``reference``
-    (L, robot axes) holds the DP's node values (their turns are kept).
+    (L, robot axes) holds the DP's node values (their turns are kept). ``clear``: where given, a test of
+    axis values (N, axes) -> (N,) bool (the collision clearance kept) that every candidate's configurations
+    at the search frames must pass too (:meth:`quick_time`).
     """
 
     cell: Cell
@@ -47,6 +49,7 @@ class CoursePath:
     reference: np.ndarray
     layers: np.ndarray
     singularity_margin: float | None = None
+    clear: Callable[[np.ndarray], np.ndarray] | None = None
 
     def reference_at(self, s: np.ndarray) -> np.ndarray:
         return np.stack([np.interp(s, self.layers, col) for col in self.reference.T], axis=-1)
@@ -69,7 +72,7 @@ class CoursePath:
 
     def with_profile(self, profile: Profile) -> "CoursePath":
         return CoursePath(self.cell, self.task, self.posture, profile, self.reference, self.layers,
-                          self.singularity_margin)
+                          self.singularity_margin, self.clear)
 
     def admissible(self, frames: np.ndarray | None = None) -> np.ndarray:
         """Where the path has an admissible IK solution: bool at the given task frames (default every frame)."""
@@ -79,15 +82,15 @@ class CoursePath:
     def quick_time(self) -> float | None:
         """TOPP-RA's time of the path, the search's measure of a candidate; None if inadmissible.
 
-        Admissibility is checked at the search frames (every task frame of a
-        course of up to :data:`~fiberpost.planning.layers.SEARCH_FRAMES`
-        frames); the timing uses every other layer as a knot (and the last),
+        Admissibility (and ``clear``, where given) is checked at the search
+        frames (every task frame of a course of up to
+        :data:`~fiberpost.planning.layers.SEARCH_FRAMES` frames); the timing uses every other layer as a knot (and the last),
         one gridpoint per segment, which ranks candidates as the full timing
         does at half the cost.
         """
         checked = search_frames(self.task, self.layers)
         sol = self.solve(checked.astype(float))
-        if not sol.feasible:
+        if not sol.feasible or (self.clear is not None and not np.all(self.clear(sol.q))):
             return None
         count = len(self.layers)
         pick = np.unique(np.append(np.arange(0, count, QUICK_STRIDE), count - 1))
