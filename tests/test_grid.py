@@ -24,7 +24,7 @@ from fiberpost.check import reached_frames
 from fiberpost.errors import CellError
 from fiberpost.planning.gridsearch import build_grid_graph, solve_grid_posture
 from fiberpost.resources import cells_dir
-from fiberpost.task import read_task
+from fiberpost.task import Task, read_task
 from fiberpost.trajectory import read_trajectory_csv
 
 TOL_S = 1e-9
@@ -96,10 +96,13 @@ def test_a_two_axis_positioner_and_a_track_are_read_in_the_cells_order(two_axes)
     np.testing.assert_allclose(track.grid_steps(), [math.radians(0.5), 0.010])
 
 
-@pytest.mark.parametrize("cell_name, steps", [("planar-2r-track", (10.0, 100.0)), ("two-axes", (20.0, 20.0))])
+@pytest.mark.parametrize("cell_name, steps", [("planar-2r-track", (10.0, 100.0)), ("two-axes", (20.0, 20.0)),
+                                               ("irb2400-tilt-rotate", (20.0, 20.0))])
 def test_grid_search_equals_dijkstra_over_the_explicit_product_graph(cell_name, steps, two_axes):
     cell = load_cell(two_axes if cell_name == "two-axes" else cells_dir() / f"{cell_name}.toml")
     task = read_task(cell.default_task, cell)
+    if len(task) > 100:        # the tilt-rotate spiral: every 8th frame (40 mm apart), the whole turn
+        task = Task(task.name, None, task.frames[::8], task.position_only)
     second = steps[1] / 1000.0 if cell.track is not None else math.radians(steps[1])
     graph = build_grid_graph(cell, task, np.array([math.radians(steps[0]), second]))
     feasible = 0
