@@ -81,7 +81,7 @@ def test_fiberpost_cells_lists_the_bundled_cells():
     assert run.returncode == 0, run.stderr
     out = run.stdout.splitlines()
     names = [line.split()[0] for line in out]
-    assert names == ["irb2400-mandrel", "kr210-mandrel", "kr210-track-mandrel",
+    assert names == ["irb2400-mandrel", "irb2400-tilt-rotate", "kr210-mandrel", "kr210-track-mandrel",
                      "planar-2r-track", "planar-2r"]
 
 
