@@ -27,7 +27,8 @@ _TABLES: dict[str, set[str]] = {
     "part": {"mount", "cam_frame", "shape", "radius", "length", "mesh", "mesh_units"},
     "planning": {"step_deg", "default_task", "singularity_margin_deg", "shoulder_margin_mm"},
     "process": {"layup_speed_mm_s", "path_tolerance_mm", "orientation_tolerance_deg", "approach_mm"},
-    "controller": {"vendor", "program", "signals", "unit", "track_unit", "tow_outputs", "inputs", "external_axes"},
+    "controller": {"vendor", "program", "signals", "unit", "track_unit", "tow_outputs", "inputs", "external_axes",
+                   "krl", "rapid"},
     "head": {"tows", "tow_width_mm", "cut_to_nip_mm", "add_to_nip_mm", "cut_delay_ms", "add_delay_ms",
              "cut_speed_max_mm_s", "cut_window_mm", "min_tow_mm", "lead_out_mm"},
     "heater": {"output", "at_layup_speed"},
@@ -55,6 +56,12 @@ INPUTS = ("positioner_ready",)
 positioner_ready, the drive's readiness, waited for before every synchronized block and watched by an interrupt
 during it."""
 CANOPEN_ONLY_SIGNALS = ("running",)
+PROGRAM_LANGUAGES = ("krl", "rapid")
+"""The program languages a cell may give names of its own for: [controller.krl] and [controller.rapid]."""
+TARGET_KEYS = ("program", "signals", "inputs", "tow_outputs", "unit", "track_unit")
+"""The keys of [controller.krl] and [controller.rapid]: the names of [controller] that the programs print,
+given again in that language where they differ (unit and track_unit, RAPID's mechanical units, in
+[controller.rapid] only)."""
 EXTERNAL_AXES = 6
 """The external axes a program addresses: KRL E1..E6 (E6AXIS, $VEL_EXTAX[1..6]), RAPID eax_a..eax_f."""
 _IK_SOLVERS = ("opw", "planar2r")
@@ -854,16 +861,42 @@ _FIXTURE_SIZES = {"box": ("size",), "cylinder": ("radius", "length"), "sphere": 
                   "mesh": ("mesh", "mesh_units")}
 
 
-def _distinct_signals(r: _Reader, signals: dict[str, Any]) -> None:
+def _distinct_signals(r: _Reader, signals: dict[str, Any], where: dict[str, str]) -> None:
     """Each process output its own: two keys on one output number (KRL) or one name (RAPID, whose names are
-    case-insensitive) would switch one output for both, on and off back to back."""
+    case-insensitive) would switch one output for both, on and off back to back. ``where``: the table each
+    signal came from (:func:`target_controller`)."""
     seen: dict[Any, str] = {}
     for key, value in signals.items():
         same = value.upper() if isinstance(value, str) else value
         if same in seen:
-            raise r.fail(f"[controller] signals.{seen[same]} and signals.{key}",
-                         f"both are {value!r}: each process output needs an output of its own")
+            first, second = where[f"signals.{seen[same]}"], where[f"signals.{key}"]
+            both = (f"{first} signals.{seen[same]} and signals.{key}" if first == second else
+                    f"{first} signals.{seen[same]} and {second} signals.{key}")
+            raise r.fail(both, f"both are {value!r}: each process output needs an output of its own")
         seen[same] = key
+
+
+def target_controller(controller: dict[str, Any], target: str | None) -> tuple[dict[str, Any], dict[str, str]]:
+    """[controller] as the programs of ``target`` ("krl" or "rapid") read it: [controller.<target>] merged over
+    it key by key (``signals`` and ``inputs`` signal by signal), the per-target tables themselves left out;
+    and the table each name came from, for messages: ``{"program": "[controller.rapid]", "signals.feed":
+    "[controller]", ...}``. ``target`` None: [controller] alone."""
+    merged = {k: v for k, v in controller.items() if k not in PROGRAM_LANGUAGES}
+    where = {k: "[controller]" for k in merged}
+    for key in ("signals", "inputs"):
+        if isinstance(merged.get(key), dict):
+            where.update({f"{key}.{k}": "[controller]" for k in merged[key]})
+    own = controller.get(target) if target is not None else None
+    table = f"[controller.{target}]"
+    for key, value in (own.items() if isinstance(own, dict) else ()):
+        where[key] = table
+        if key in ("signals", "inputs") and isinstance(value, dict):
+            base = merged.get(key)
+            merged[key] = {**(base if isinstance(base, dict) else {}), **value}
+            where.update({f"{key}.{k}": table for k in value})
+        else:
+            merged[key] = value
+    return merged, where
 
 
 def controller_axes(redundant: tuple[str, ...] | list[str], positioner_drive: str,
@@ -888,7 +921,8 @@ def _parse_external_axes(r: _Reader, table: Any, redundant: list[str]) -> dict[s
     for axis, number in table.items():
         if axis not in driven:
             if axis in redundant:
-                raise r.fail(f"{key}.{axis}", f"{axis} is on its own drive ([positioner] drive = \"canopen\"), "
+                owner = "[track] drive" if track and axis.startswith("T") else "[positioner] drive"
+                raise r.fail(f"{key}.{axis}", f"{axis} is on its own drive ({owner} = \"canopen\"), "
                                               "not an external axis of the robot controller")
             raise r.fail(f"{key}.{axis}", "unknown axis: the cell's external axes are "
                                           f"{', '.join(driven) or 'none'}")
@@ -907,41 +941,104 @@ def _parse_external_axes(r: _Reader, table: Any, redundant: list[str]) -> dict[s
 
 
 def _parse_controller(r: _Reader, redundant: list[str]) -> dict[str, Any]:
-    """[controller]: its keys as they are, the process outputs checked against the ones the programs switch,
-    ``external_axes`` checked and in the cell's order."""
+    """[controller]: its keys as they are, ``external_axes`` checked and in the cell's order; [controller.krl]
+    and [controller.rapid] tables of :data:`TARGET_KEYS` only; the process outputs and interlock inputs, as
+    each target's programs read them (:func:`target_controller`), checked against the ones the programs
+    switch and watch."""
     controller = dict(r.table("controller", required=False))
     if "external_axes" in controller:
         controller["external_axes"] = _parse_external_axes(r, controller["external_axes"], redundant or ["E1"])
-    if "signals" in controller:
-        signals = _keyed_table(r, controller, "signals", SIGNALS, "output (the programs switch")
-        missing = [k for k in ("feed", "cut") if k not in signals]
-        if missing:
-            raise r.fail(f"[controller] signals.{missing[0]}", "missing: the programs must switch feed and cut "
-                                                               "(compaction, sync and running are optional)")
-        _distinct_signals(r, signals)
-        for key in CANOPEN_ONLY_SIGNALS:
-            if key in signals and _drive_kind(r) != "canopen":
-                raise r.fail(f"[controller] signals.{key}", "is for a positioner on its own drive ([positioner] "
-                                                            "drive = \"canopen\"); this cell's controller drives it")
-    if "inputs" in controller:
-        inputs = _keyed_table(r, controller, "inputs", INPUTS, "input (the programs watch")
-        if inputs and _drive_kind(r) != "canopen":
-            raise r.fail(f"[controller] inputs.{sorted(inputs)[0]}", "is for a positioner on its own drive "
-                         "([positioner] drive = \"canopen\"); this cell's controller drives it")
+    own = _own_drive_axes(r, redundant or ["E1"])
+    targets = [t for t in PROGRAM_LANGUAGES if t in controller]
+    for target in [None, *targets]:
+        table = "[controller]" if target is None else f"[controller.{target}]"
+        given = controller if target is None else _target_table(r, controller, target)
+        for key, known, what in (("signals", SIGNALS, "output (the programs switch"),
+                                 ("inputs", INPUTS, "input (the programs watch")):
+            if key in given:
+                _keyed_table(r, given[key], f"{table} {key}", known, what)
+    for target in targets or [None]:
+        merged, where = target_controller(controller, target)
+        if "signals" in merged:
+            signals = merged["signals"]
+            missing = [k for k in ("feed", "cut") if k not in signals]
+            if missing:
+                raise r.fail(f"{where['signals']} signals.{missing[0]}", "missing: the programs must switch feed "
+                                                                        "and cut (compaction, sync and running are "
+                                                                        "optional)")
+            _distinct_signals(r, signals, where)
+            for key in CANOPEN_ONLY_SIGNALS:
+                if key in signals and not own:
+                    raise r.fail(f"{where[f'signals.{key}']} signals.{key}", _NOT_OWN)
+        inputs = merged.get("inputs") or {}
+        if inputs and not own:
+            first = sorted(inputs)[0]
+            raise r.fail(f"{where[f'inputs.{first}']} inputs.{first}", _NOT_OWN)
+        if "positioner_ready" in inputs:
+            _ready_inputs(r, inputs["positioner_ready"], f"{where['inputs.positioner_ready']} inputs.positioner_ready",
+                          own)
     return controller
 
 
-def _keyed_table(r: _Reader, controller: dict[str, Any], key: str, known: tuple[str, ...], unknown_what: str
-                 ) -> dict[str, Any]:
-    """``[controller] key``: a table of the ``known`` keys only (``unknown_what``: how an unknown key is named,
-    "output (the programs switch" or "input (the programs watch")."""
-    table = controller[key]
+_NOT_OWN = ("is for a positioner on its own drive ([positioner] drive = \"canopen\") or a track on its own "
+            "([track] drive = \"canopen\"); this cell's controller drives every axis")
+
+
+def _target_table(r: _Reader, controller: dict[str, Any], target: str) -> dict[str, Any]:
+    """[controller.<target>]: a table of :data:`TARGET_KEYS` (RAPID's mechanical units in [controller.rapid]
+    only)."""
+    table = controller[target]
+    name = f"[controller.{target}]"
     if not isinstance(table, dict):
-        raise r.fail(f"[controller] {key}", f"must be a table {{ {', '.join(f'{k} = ...' for k in known)} }}")
+        raise r.fail(name, f"must be a table of the names the {target.upper()} programs print where they differ "
+                           f"from [controller]'s ({', '.join(TARGET_KEYS)})")
+    known = TARGET_KEYS if target == "rapid" else tuple(k for k in TARGET_KEYS if not k.endswith("unit"))
+    for key in table:
+        if key in ("unit", "track_unit") and target != "rapid":
+            raise r.fail(f"{name} {key}", "is a RAPID mechanical unit: give it in [controller.rapid] (KRL "
+                                          "programs name no unit)")
+        if key not in known:
+            raise r.fail(name, f"unknown key {key!r} (known: {', '.join(known)}; the vendor, external axes and "
+                               "heater are the cell's, not a language's)")
+    return table
+
+
+def _ready_inputs(r: _Reader, value: Any, key: str, own: tuple[str, ...]) -> None:
+    """``inputs.positioner_ready``: one input per axis on its own drive, each fed by its drive's ready frame:
+    one value where one axis is on its own drive, a table ``{ E1 = 7, T1 = 8 }`` naming every one of them
+    where several are (a single input would need the drives' readiness combined outside the robot)."""
+    if isinstance(value, dict):
+        for axis in value:
+            if axis not in own:
+                raise r.fail(f"{key}.{axis}", f"is no axis on its own drive (those: {', '.join(own)})")
+        missing = [a for a in own if a not in value]
+        if missing:
+            raise r.fail(f"{key}.{missing[0]}", f"missing: one input per axis on its own drive "
+                                                f"({', '.join(own)}), each fed by its drive's ready_frame")
+    elif len(own) > 1:
+        example = ", ".join(f"{a} = ..." for a in own)
+        raise r.fail(key, f"{value!r} is one input and {len(own)} axes are on their own drives "
+                          f"({', '.join(own)}): give one per drive, {{ {example} }}, each fed by its drive's "
+                          "ready_frame")
+
+
+def _keyed_table(r: _Reader, table: Any, name: str, known: tuple[str, ...], unknown_what: str) -> dict[str, Any]:
+    """A table of signals (``name``: how messages name it, "[controller] signals") of the ``known`` keys only
+    (``unknown_what``: how an unknown key is named, "output (the programs switch" or "input (the programs
+    watch")."""
+    if not isinstance(table, dict):
+        raise r.fail(name, f"must be a table {{ {', '.join(f'{k} = ...' for k in known)} }}")
     unknown = sorted(set(table) - set(known))
     if unknown:
-        raise r.fail(f"[controller] {key}.{unknown[0]}", f"unknown {unknown_what} {', '.join(known)})")
+        raise r.fail(f"{name}.{unknown[0]}", f"unknown {unknown_what} {', '.join(known)})")
     return table
+
+
+def _own_drive_axes(r: _Reader, redundant: list[str]) -> tuple[str, ...]:
+    """The redundant axes on their own drives (the programs leave them out), as the file gives the drivers."""
+    track = r.data.get("track") if isinstance(r.data.get("track"), dict) else {}
+    driven = controller_axes(redundant, _drive_kind(r), track.get("drive", "controller"))
+    return tuple(a for a in redundant if a not in driven)
 
 
 def _drive_kind(r: _Reader) -> str:

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from .cell import to_fill
+from .cell import PROGRAM_LANGUAGES, to_fill
 from .errors import CellError, FiberpostError
 from .units import is_linear, to_user
 
@@ -40,6 +40,8 @@ _ABOUT = {
     "planning": "Planning: the positioner's sampling step, the default task, singularity margins.",
     "process": "Lay-up: speed, path tolerance, the lift distance of links.",
     "controller": "The robot controller: vendor (kuka or abb), program name, process output numbers.",
+    "controller.krl": "The names the KRL programs print where they differ from [controller]'s (--target krl).",
+    "controller.rapid": "The names the RAPID programs print where they differ from [controller]'s (--target rapid).",
     "drive": "The positioner's CANopen drive (CiA 402) and its co-simulation model.",
     "drive.axis": "The CANopen drive (CiA 402) of one axis and its co-simulation model ([drive.E1], [drive.T1], ...).",
     "collision": "Collision checking: clearance, floor, the head and roller around the TCP, fixtures.",
@@ -312,6 +314,15 @@ def _compose(robot_path: Path, out: Path, out_dir: Path, urdf_ref: str, robot_na
                 if isinstance(entry, dict) and axis.startswith("E"):
                     lines += _table(f"drive.{axis}", entry, fill=set() if filled else set(entry))
             continue
+        if name == "controller":
+            # The names per language as tables of their own after [controller]'s keys: [controller.rapid].
+            languages = [k for k in PROGRAM_LANGUAGES if isinstance(table.get(k), dict)]
+            lines += _table(name, {k: v for k, v in table.items() if k not in languages},
+                            fill=set() if filled else set(table) - set(languages))
+            for language in languages:
+                lines += _table(f"{name}.{language}", table[language],
+                                fill=set() if filled else set(table[language]))
+            continue
         if name == "collision":
             table = {k: v for k, v in table.items() if k != "allowed"}
         lines += _table(name, table, fill=set() if filled else set(table),
@@ -562,17 +573,21 @@ def _stream_problems(cell) -> list[str]:
 
 def _program_problems(cell) -> list[str]:
     """What `post` would refuse in the cell's programs (the vendor, program and signal names, the output
-    numbers: :func:`fiberpost.post.check_names`), so that `cell check` says it before anything is planned."""
+    numbers: :func:`fiberpost.post.check_names`) for the vendor's language and every language the cell gives
+    names of its own for ([controller.rapid]), so that `cell check` says it before anything is planned."""
     from .drives import check_program_drives
     from .post import check_names
 
-    try:
-        if "vendor" in cell.controller:
-            check_program_drives(cell)
-        check_names(cell, tows=cell.head is not None)
-    except FiberpostError as exc:
-        return [str(exc)]
-    return []
+    problems = []
+    for target in [None, *(t for t in PROGRAM_LANGUAGES if t in cell.controller)]:
+        try:
+            if target is not None or "vendor" in cell.controller:
+                check_program_drives(cell)
+            check_names(cell, target, tows=cell.head is not None)
+        except FiberpostError as exc:
+            if str(exc) not in problems:
+                problems.append(str(exc))
+    return problems
 
 
 def describe(cell) -> tuple[list[str], list[str]]:
@@ -638,6 +653,8 @@ def describe(cell) -> tuple[list[str], list[str]]:
                      f"{h.lead_out * 1000:g} mm"
                      + (f"; outputs from {cell.controller['tow_outputs']}" if "tow_outputs" in cell.controller else
                         "; no [controller] tow_outputs (post refuses a course with tows)"))
+    if cell.controller:
+        lines.append(_controller_text(cell))
     if cell.heater is not None:
         lines.append(f"heater: output {cell.heater.output}, command {cell.heater.at_layup_speed:g} at the lay-up "
                      "speed, in proportion to the head's speed over the part")
@@ -681,6 +698,21 @@ def describe(cell) -> tuple[list[str], list[str]]:
         except FiberpostError as exc:      # a TaskError names the file and the line
             problems.append(str(exc))
     return lines, problems
+
+
+def _controller_text(cell) -> str:
+    """What ``cell check`` says of [controller]: the vendor and its language, the program name, and the
+    languages with names of their own ([controller.rapid])."""
+    vendor = cell.controller.get("vendor")
+    language = {"kuka": "KRL", "abb": "RAPID"}.get(str(vendor).lower())
+    text = "controller: " + (f"{vendor} ({language})" if language else "no vendor (no program unless --target)")
+    if cell.controller.get("program") is not None:
+        text += f", program {cell.controller['program']}"
+    for target in PROGRAM_LANGUAGES:
+        own = cell.controller.get(target)
+        if isinstance(own, dict):
+            text += f"; [controller.{target}] gives the {target.upper()} names of {', '.join(own)}"
+    return text
 
 
 def collision_matrix_text(cell) -> tuple[list[str], list[str]]:

@@ -41,7 +41,9 @@ def track_traj(track):
 
 
 def _abb(cell):
-    return dataclasses.replace(cell, controller={**cell.controller, "vendor": "abb",
+    """The cell with an ABB controller whose [controller] gives the RAPID names (no [controller.rapid])."""
+    controller = {k: v for k, v in cell.controller.items() if k != "rapid"}
+    return dataclasses.replace(cell, controller={**controller, "vendor": "abb",
                                                  "signals": {"feed": "doFeed", "cut": "doCut"}})
 
 
@@ -285,3 +287,105 @@ def test_a_planar_arm_on_a_track_gets_krl_with_both_external_axes_and_no_rapid()
     assert "; Axis values in degrees, T1 in mm (A1..A2, E1 = E1, E2 = T1);" in files["PLANAR_TRACK.src"]
     program = krl.read(files, "PLANAR_TRACK", cell.axes, cell.external_axes)
     assert np.abs(to_user_array(cell.axes, program.q) - to_user_array(cell.axes, q)).max() <= PRINTED
+
+
+# One cell, both languages: [controller.rapid] holds the RAPID names of the KUKA track cell.
+
+def test_the_track_cell_posts_rapid_with_its_controller_rapid_names_and_eax_a_e1_eax_b_t1(tmp_path, track,
+                                                                                          track_traj):
+    out = tmp_path / "rapid"
+    result = fiberpost("post", str(TRACK_TRAJECTORY), "--cell", "kr210-track-mandrel", "--target", "rapid", "-o",
+                       str(out))
+    assert result.returncode == 0, result.stderr
+    files = {p.name: p.read_text() for p in out.glob("*.mod")}
+    assert list(files) == ["FP_TRACK_HELIX20.mod"]
+    mod = files["FP_TRACK_HELIX20.mod"]
+    for k, q in enumerate(track_traj.q, start=1):          # eax_a = E1 in degrees, eax_b = T1 in mm
+        e1, t1 = to_user_array(track.axes, q)[6:]
+        assert _jointtargets(mod)[f"jP{k}"] == [f"{e1:.3f}", f"{t1:.3f}", "9E9", "9E9", "9E9", "9E9"]
+    for line in ("SetDO doFeed, 1;", "SetDO doCompact, 1;", "SetDO doCut, 1;", "ActUnit STN1;", "ActUnit TRACK1;"):
+        assert line in mod
+    assert program_axis_problems(track, [track_traj], files, "rapid", "FP_TRACK_HELIX20") == []
+    krl_out = tmp_path / "krl"           # the vendor's language keeps [controller]'s output numbers
+    assert fiberpost("post", str(TRACK_TRAJECTORY), "--cell", "kr210-track-mandrel", "-o", str(krl_out)).returncode == 0
+    assert "$OUT[1] = TRUE" in (krl_out / "FP_TRACK_HELIX20.src").read_text()
+
+
+def test_the_rapid_names_of_controller_rapid_are_merged_over_controllers_one_by_one(track):
+    from fiberpost.post.names import program_names
+
+    rapid_names = program_names(track, None, "rapid", tows=True)
+    assert rapid_names["signals"] == {"feed": "doFeed", "cut": "doCut", "compaction": "doCompact"}
+    assert (rapid_names["tow_outputs"], rapid_names["unit"], rapid_names["track_unit"]) == ("goTows", "STN1",
+                                                                                             "TRACK1")
+    assert rapid_names["program"] == "FP_TRACK_HELIX20"           # not given again: [controller]'s
+    krl_names = program_names(track, None, "krl", tows=True)
+    assert krl_names["signals"] == {"feed": 1, "cut": 2, "compaction": 3} and krl_names["tow_outputs"][0] == 11
+    only_two = dataclasses.replace(track, controller={**track.controller,
+                                                      "rapid": {"signals": {"feed": "doFeed", "cut": "doCut"}}})
+    with pytest.raises(PostError, match=r"\[controller\] signals\.compaction = 3: a RAPID name is text .*; a RAPID "
+                                        r"program of this kuka cell takes the names that differ from "
+                                        r"\[controller\]'s from \[controller\.rapid\]$"):
+        program_names(only_two, None, "rapid")
+
+
+def test_a_bad_name_in_controller_rapid_is_refused_naming_that_key(cell_copy, tmp_path):
+    path = cell_copy("kr210-track-mandrel", {'feed = "doFeed"': 'feed = "do Feed"'})
+    result = fiberpost("post", str(TRACK_TRAJECTORY), "--cell", str(path), "--target", "rapid", "-o",
+                       str(tmp_path / "out"))
+    assert result.returncode == 1 and not (tmp_path / "out").exists()
+    assert (f"error: {path}: [controller.rapid] signals.feed = 'do Feed' is not a RAPID name: a letter, then "
+            "letters, digits and _, on one line") in result.stderr
+    check = fiberpost("cell", "check", str(path))          # cell check says it before anything is planned
+    assert check.returncode == 1 and "[controller.rapid] signals.feed = 'do Feed'" in check.stderr
+    assert fiberpost("post", str(TRACK_TRAJECTORY), "--cell", str(path), "-o", str(tmp_path / "krl")).returncode == 0
+
+
+@pytest.mark.parametrize(("old", "new", "expected"), [
+    ('unit = "STN1"  ', 'vendor = "abb"\nunit = "STN1"  ',
+     r"\[controller\.rapid\]: unknown key 'vendor' \(known: program, signals, inputs, tow_outputs, unit, "
+     r"track_unit;"),
+    ("[controller.rapid]", '[controller.krl]\nunit = "STN1"\n\n[controller.rapid]',
+     r"\[controller\.krl\] unit: is a RAPID mechanical unit: give it in \[controller\.rapid\]"),
+    ('compaction = "doCompact" }', 'compaction = "doCompact", glue = "doGlue" }',
+     r"\[controller\.rapid\] signals\.glue: unknown output \(the programs switch feed, cut, compaction, sync, "
+     r"running\)"),
+    ('cut = "doCut"', 'cut = "DOFEED"',
+     r"\[controller\.rapid\] signals\.feed and signals\.cut: both are 'DOFEED': each process output needs an "
+     r"output of its own"),
+    ('compaction = "doCompact" }', 'compaction = "doCompact", running = "doRunning" }',
+     r"\[controller\.rapid\] signals\.running: is for a positioner on its own drive"),
+    ("[controller.rapid]", "[controller.abb]\nunit = \"STN1\"\n\n[controller.rapid]",
+     r"\[controller\]: unknown key 'abb' \(known: .*krl.*rapid"),
+], ids=["vendor", "krl-unit", "unknown-signal", "same-output", "running", "unknown-language"])
+def test_a_bad_controller_rapid_table_is_refused_when_the_cell_is_read(cell_copy, old, new, expected):
+    path = cell_copy("kr210-track-mandrel", {old: new})
+    with pytest.raises(CellError) as info:
+        load_cell(path, check_kinematics=False)
+    assert str(info.value).startswith(f"{path}: ") and re.search(expected, str(info.value)), str(info.value)
+
+
+def test_a_heater_output_of_the_vendors_language_is_refused_in_the_other_saying_so(track):
+    from fiberpost.cell import Heater
+    from fiberpost.post.names import program_names
+
+    heated = dataclasses.replace(track, heater=Heater(5, 0.8))
+    assert program_names(heated, None, "krl")["heater"] == 5
+    with pytest.raises(PostError, match=r"\[heater\] output = 5: a RAPID name is text .*\(\[heater\] output is in "
+                                        r"the language of \[controller\] vendor = 'kuka'"):
+        program_names(heated, None, "rapid")
+
+
+def test_cell_new_like_the_track_cell_keeps_its_controller_rapid_table(tmp_path, track):
+    urdf = tmp_path / "kr210_r2700_2.urdf"
+    urdf.write_text((cells_dir() / "kr210-mandrel" / "kr210_r2700_2.urdf").read_text())
+    out = tmp_path / "new.toml"
+    run = fiberpost("cell", "new", str(urdf), "-o", str(out), "--like", "kr210-track-mandrel")
+    assert run.returncode == 0, run.stderr
+    assert '\n[controller.rapid]\nsignals = { feed = "doFeed", cut = "doCut", compaction = "doCompact" }\n' \
+           in out.read_text()
+    assert load_cell(out).controller["rapid"] == track.controller["rapid"]
+    check = fiberpost("cell", "check", str(out))
+    assert check.returncode == 0, check.stderr
+    assert ("controller: kuka (KRL), program FP_TRACK_HELIX20; [controller.rapid] gives the RAPID names of signals, "
+            "tow_outputs, unit, track_unit") in check.stdout

@@ -18,11 +18,11 @@ from ..tows import tow_switches
 from ..trajectory import Trajectory
 from ..units import to_user_array, unit
 from . import krl, rapid
-from .names import program_names
+from .names import VENDOR_LANGUAGES, program_names
 from .base import AXIS_DECIMALS, TIME_DECIMALS, PostError, PostOptions, program_axes
 
 TARGETS = {"krl": krl, "rapid": rapid}
-VENDOR_TARGETS = {"kuka": "krl", "abb": "rapid"}
+VENDOR_TARGETS = VENDOR_LANGUAGES
 
 __all__ = ["PostError", "PostOptions", "TARGETS", "VENDOR_TARGETS", "check_names", "krl", "post_ply", "post_program",
            "program_axis_problems", "program_files", "program_process_problems", "rapid", "rapid_ply_problems",
@@ -47,7 +47,7 @@ def check_names(cell: Cell, target: str | None = None, options: PostOptions = Po
     """The names the cell's programs would print checked before planning (``run``, ``ply``), when a program
     will be written (a target given or the cell's [controller] vendor): the refusal comes before the work.
     ``tows``: the program switches tows (the course has them), so ``[controller] tow_outputs`` too."""
-    from .names import program_names
+    from .names import VENDOR_LANGUAGES, program_names
 
     if target is not None or "vendor" in cell.controller:
         program_names(cell, options.name, target_for(cell, target), tows=tows)

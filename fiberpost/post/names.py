@@ -119,19 +119,20 @@ KRL_INPUTS = (1, 4096)
 """$IN[n]: the KR C4's digital inputs (KSS 8.x machine data $NUM_IN = 4096)."""
 
 
-def krl_input(key: str, value: object, source: str) -> int:
-    """An interlock input of ``[controller] inputs`` as a KRL input number."""
+def krl_input(value: object, source: str) -> int:
+    """An interlock input of ``[controller] inputs`` as a KRL input number; ``source`` names the key."""
     lo, hi = KRL_INPUTS
     if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
-        raise IllegalName(f"{source}.{key} = {value!r}: a KRL input number ({lo}..{hi}) is needed")
+        raise IllegalName(f"{source} = {value!r}: a KRL input number ({lo}..{hi}) is needed")
     return value
 
 
-def krl_output(key: str, value: object, source: str) -> int:
-    """A process output of ``[controller] signals`` as a KRL output number."""
+def krl_output(value: object, source: str) -> int:
+    """A process output of ``[controller] signals`` (or ``tow_outputs``) as a KRL output number; ``source``
+    names the key."""
     lo, hi = KRL_OUTPUTS
     if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
-        raise IllegalName(f"{source} {key} = {value!r}: a KRL output number ({lo}..{hi}) is needed")
+        raise IllegalName(f"{source} = {value!r}: a KRL output number ({lo}..{hi}) is needed")
     return value
 
 
@@ -141,47 +142,70 @@ default STN1); each must be the name the controller's configuration gives the un
 
 
 def program_names(cell, name: str | None, target: str, tows: bool = False) -> dict:
+    """:func:`target_names`; a name of [controller] refused in a language other than the vendor's says where
+    that language's names go ([controller.rapid])."""
+    try:
+        return target_names(cell, name, target, tows)
+    except IllegalName as exc:
+        vendor = str(cell.controller.get("vendor", "")).lower()
+        at = f"{cell.path}: " if getattr(cell, "path", None) else ""
+        if VENDOR_LANGUAGES.get(vendor, target) == target or not str(exc).startswith(f"{at}[controller] "):
+            raise
+        raise IllegalName(f"{exc}; a {target.upper()} program of this {vendor} cell takes the names that differ "
+                          f"from [controller]'s from [controller.{target}]") from None
+
+
+VENDOR_LANGUAGES = {"kuka": "krl", "abb": "rapid"}
+"""The language of each [controller] vendor's programs, the language its [controller] names are in."""
+
+
+def target_names(cell, name: str | None, target: str, tows: bool = False) -> dict:
     """Every name of the cell and the options that the target's programs print, checked before anything is
-    rendered: ``program`` (``--name``, else ``[controller] program``, else the cell's name in capitals with
-    ``-`` as ``_``), ``cell`` (printed in comments), ``signals`` ({key: output}) and, for RAPID, ``unit`` (the
-    positioner's mechanical unit) and, on a cell with a track, ``track_unit``."""
-    where = f"{cell.path}: " if getattr(cell, "path", None) else ""
+    rendered, from [controller] with [controller.<target>] merged over it (:func:`fiberpost.cell.
+    target_controller`; a message names the table the name came from): ``program`` (``--name``, else
+    ``program``, else the cell's name in capitals with ``-`` as ``_``), ``cell`` (printed in comments),
+    ``signals`` ({key: output}), ``inputs`` ({key: input}; ``positioner_ready.T1`` for one of several
+    drives' inputs), ``ready`` ({axis on its own drive: its positioner_ready input}) and, for RAPID, ``unit``
+    (the positioner's mechanical unit) and, on a cell with a track, ``track_unit``."""
+    from ..cell import target_controller
+
+    at = f"{cell.path}: " if getattr(cell, "path", None) else ""
+    controller, came = target_controller(cell.controller, target)
+
+    def label(key: str) -> str:
+        """A key as messages name it, with the table it came from: "[controller.rapid] signals.feed"."""
+        parts = key.split(".")
+        table = next((came[".".join(parts[:n])] for n in range(len(parts), 0, -1) if ".".join(parts[:n]) in came),
+                     "[controller]")
+        return f"{table} {key}"
+
     if name is not None:
         program = identifier(name, target, "--name")
-    elif cell.controller.get("program") is not None:
-        program = identifier(cell.controller["program"], target, f"{where}[controller] program")
+    elif controller.get("program") is not None:
+        program = identifier(controller["program"], target, f"{at}{label('program')}")
     else:
         program = identifier(cell.name.upper().replace("-", "_"), target,
-                             f"{where}name (the default program name; give [controller] program or --name)")
-    out = {"program": program, "cell": line_text(cell.name, f"{where}name")}
-    signals = dict(cell.controller.get("signals") or {})
-    source = f"{where}[controller] signals"
-    heater = getattr(cell, "heater", None)
-    heater_key = f"{where}[heater] output"
-    if heater is not None and target == "krl":
-        lo, hi = KRL_ANALOG_OUTPUTS
-        if isinstance(heater.output, bool) or not isinstance(heater.output, int) or not lo <= heater.output <= hi:
-            raise IllegalName(f"{heater_key} = {heater.output!r}: a KRL analog output number ({lo}..{hi}) is needed")
-        if not 0 < heater.at_layup_speed <= 1.0:
-            raise IllegalName(f"{where}[heater] at_layup_speed = {heater.at_layup_speed:g}: a KRL analog output "
-                              "takes -1.0 .. 1.0 ($ANOUT)")
-        out["heater"] = heater.output
-    elif heater is not None:
-        out["heater"] = identifier(heater.output, target, heater_key)
+                             f"{at}name (the default program name; give [controller] program or --name)")
+    out = {"program": program, "cell": line_text(cell.name, f"{at}name")}
+    signals = dict(controller.get("signals") or {})
+    heater = _heater(cell, target, f"{at}[heater] output")
+    if heater is not None:
+        out["heater"] = heater
     head = getattr(cell, "head", None)
     towed = tows and head is not None
-    if towed and "tow_outputs" not in cell.controller:
-        raise IllegalName(f"{where}[controller] tow_outputs: missing; the course has tows and the program switches "
+    if towed and "tow_outputs" not in controller:
+        raise IllegalName(f"{at}[controller] tow_outputs: missing; the course has tows and the program switches "
                           "each with an output of its own (KRL: the first output number, RAPID: a group output)")
-    tows_key = f"{where}[controller] tow_outputs"
-    inputs = dict(cell.controller.get("inputs") or {})
-    inputs_key = f"{where}[controller] inputs"
+    tows_key = f"{at}{label('tow_outputs')}"
+    inputs = _flat_inputs(controller.get("inputs") or {})
+    own = tuple(a for a in cell.redundant if cell.on_canopen(a)) if hasattr(cell, "redundant") else ()
     if target == "krl":
-        out["signals"] = {k: krl_output(k, v, source) for k, v in signals.items()}
-        out["inputs"] = {k: krl_input(k, v, inputs_key) for k, v in inputs.items()}
+        out["signals"] = {k: krl_output(v, f"{at}{label(f'signals.{k}')}") for k, v in signals.items()}
+        out["inputs"] = {k: krl_input(v, f"{at}{label(f'inputs.{k}')}") for k, v in inputs.items()}
+        out["ready"] = _ready(out["inputs"], own)
         if towed:
-            first = krl_output("", cell.controller["tow_outputs"], tows_key)
-            last = krl_output("", first + head.tows - 1, f"{tows_key} (the last of the {head.tows} tows' outputs)")
+            first = krl_output(controller["tow_outputs"], tows_key)
+            last = krl_output(first + head.tows - 1, f"{tows_key} (the last of the {head.tows} tows' outputs)")
             taken = {v: k for k, v in out["signals"].items() if first <= v <= last}
             if taken:
                 number = min(taken)
@@ -189,43 +213,88 @@ def program_names(cell, name: str | None, target: str, tows: bool = False) -> di
                                   f"signals.{taken[number]}; each output its own")
             out["tow_outputs"] = list(range(first, last + 1))
         return out
-    out["signals"] = {k: identifier(v, target, f"{source}.{k}") for k, v in signals.items()}
-    out["inputs"] = {k: identifier(v, target, f"{inputs_key}.{k}") for k, v in inputs.items()}
-    outputs = {v.upper(): f"[controller] signals.{k}" for k, v in out["signals"].items()}
+    out["signals"] = {k: identifier(v, target, f"{at}{label(f'signals.{k}')}") for k, v in signals.items()}
+    out["inputs"] = {k: identifier(v, target, f"{at}{label(f'inputs.{k}')}") for k, v in inputs.items()}
+    out["ready"] = _ready(out["inputs"], own)
+    outputs = {v.upper(): label(f"signals.{k}") for k, v in out["signals"].items()}
     for k, v in out["inputs"].items():
         if v.upper() in outputs:
-            raise IllegalName(f"{inputs_key}.{k} = {v!r} is also {outputs[v.upper()]}; an input needs a signal of "
-                              "its own")
+            raise IllegalName(f"{at}{label(f'inputs.{k}')} = {v!r} is also {outputs[v.upper()]}; an input needs a "
+                              "signal of its own")
     if towed:
-        group = identifier(cell.controller["tow_outputs"], target, tows_key)
+        group = identifier(controller["tow_outputs"], target, tows_key)
         if group.upper() in {v.upper() for v in out["signals"].values()}:
-            raise IllegalName(f"{tows_key} = {group!r} is also one of [controller] signals; each output its own")
+            raise IllegalName(f"{tows_key} = {group!r} is also one of {label('signals')}; each output its own")
         out["tow_outputs"] = group
+    heater_key = f"{at}[heater] output"
     if "heater" in out:
-        others = {v.upper(): f"[controller] signals.{k}" for k, v in out["signals"].items()}
-        tows_output = cell.controller.get("tow_outputs")
+        others = dict(outputs)
+        tows_output = controller.get("tow_outputs")
         if isinstance(tows_output, str):
-            others[tows_output.upper()] = "[controller] tow_outputs"
+            others[tows_output.upper()] = label("tow_outputs")
         if out["heater"].upper() in others:
             raise IllegalName(f"{heater_key} = {out['heater']!r} is also {others[out['heater'].upper()]}; each "
                               "output its own")
-    others = {str(cell.controller.get("tow_outputs", "")).upper(): "[controller] tow_outputs"}
+    others = {str(controller.get("tow_outputs", "")).upper(): label("tow_outputs")}
     if "heater" in out:
         others[out["heater"].upper()] = "[heater] output"
     for k, v in out["inputs"].items():
         if v.upper() in others:
-            raise IllegalName(f"{inputs_key}.{k} = {v!r} is also {others[v.upper()]}; an input needs a signal of "
-                              "its own")
-    printed = [(f"{source}.{k}", v) for k, v in out["signals"].items()] + [
-        (f"{inputs_key}.{k}", v) for k, v in out["inputs"].items()]
+            raise IllegalName(f"{at}{label(f'inputs.{k}')} = {v!r} is also {others[v.upper()]}; an input needs a "
+                              "signal of its own")
+    printed = [(f"{at}{label(f'signals.{k}')}", v) for k, v in out["signals"].items()] + [
+        (f"{at}{label(f'inputs.{k}')}", v) for k, v in out["inputs"].items()]
     for key, value in printed + ([(heater_key, out["heater"])] if "heater" in out else []):
         if value.upper() == program.upper() or re.fullmatch(rf"{re.escape(program)}_\d+(_run)?", value, re.I):
             raise IllegalName(f"{key} = {value!r} is the name of the program's module or routine")
-    out["unit"] = identifier(cell.controller.get("unit", "STN1"), target, f"{where}[controller] unit")
+    out["unit"] = identifier(controller.get("unit", "STN1"), target, f"{at}{label('unit')}")
     if getattr(cell, "track", None) is not None:
-        out["track_unit"] = identifier(cell.controller.get("track_unit", TRACK_UNIT), target,
-                                       f"{where}[controller] track_unit")
+        out["track_unit"] = identifier(controller.get("track_unit", TRACK_UNIT), target, f"{at}{label('track_unit')}")
         if out["track_unit"].upper() == out["unit"].upper():
-            raise IllegalName(f"{where}[controller] track_unit = {out['track_unit']!r} is also [controller] unit "
+            raise IllegalName(f"{at}{label('track_unit')} = {out['track_unit']!r} is also {label('unit')} "
                               "(the positioner's): the track is a mechanical unit of its own")
     return out
+
+
+def _heater(cell, target: str, key: str) -> int | str | None:
+    """The heater's analog output as the target prints it (None without a [heater]): [heater] output is in the
+    language of the cell's [controller] vendor, and a message posting another language says so."""
+    heater = getattr(cell, "heater", None)
+    if heater is None:
+        return None
+    try:
+        if target != "krl":
+            return identifier(heater.output, target, key)
+        lo, hi = KRL_ANALOG_OUTPUTS
+        if isinstance(heater.output, bool) or not isinstance(heater.output, int) or not lo <= heater.output <= hi:
+            raise IllegalName(f"{key} = {heater.output!r}: a KRL analog output number ({lo}..{hi}) is needed")
+        if not 0 < heater.at_layup_speed <= 1.0:
+            raise IllegalName(f"{key[:-len(' output')]} at_layup_speed = {heater.at_layup_speed:g}: a KRL analog "
+                              "output takes -1.0 .. 1.0 ($ANOUT)")
+    except IllegalName as exc:
+        vendor = str(cell.controller.get("vendor", "")).lower()
+        if VENDOR_LANGUAGES.get(vendor, target) == target:
+            raise
+        raise IllegalName(f"{exc} ([heater] output is in the language of [controller] vendor = {vendor!r}; a "
+                          f"{target.upper()} program of this cell needs a heater output of that language)") from None
+    return heater.output
+
+
+def _flat_inputs(inputs: dict) -> dict:
+    """[controller] inputs with a per-drive ``positioner_ready = { E1 = .., T1 = .. }`` as keys
+    ``positioner_ready.E1``, ``positioner_ready.T1``."""
+    out = {}
+    for key, value in inputs.items():
+        if isinstance(value, dict):
+            out.update({f"{key}.{axis}": v for axis, v in value.items()})
+        else:
+            out[key] = value
+    return out
+
+
+def _ready(inputs: dict, own: tuple[str, ...]) -> dict:
+    """{axis on its own drive: its positioner_ready input}, in the cell's order: the one input of a cell with
+    one such axis, or each drive's of ``positioner_ready.<axis>``."""
+    if "positioner_ready" in inputs:
+        return {own[0] if own else "E1": inputs["positioner_ready"]}
+    return {a: inputs[f"positioner_ready.{a}"] for a in own if f"positioner_ready.{a}" in inputs}
