@@ -48,13 +48,14 @@ TRACK_STEP_MM = 10.0
 """The track's grid step when [track] step_mm is not given."""
 SIGNALS = ("feed", "cut", "compaction", "sync", "running")
 """The process outputs the programs switch ([controller] signals): sync, optional, goes on right before the
-first timed block, so that a positioner drive streamed on CAN (``can --send``) starts with the robot (on a
-positioner on its own drive: by a trigger at the first timed point of every course); running, optional and only
-for a positioner on its own drive, is held while the robot runs a synchronized block (docs/programs.md)."""
+first timed block, so that a drive streamed on CAN (``can --send``) starts with the robot (on a cell with axes
+on their own drives: by a trigger at the first timed point of every course, starting every drive's stream);
+running, optional and only for a cell with an axis on its own drive, is held while the robot runs a
+synchronized block (docs/programs.md)."""
 INPUTS = ("positioner_ready",)
-"""The interlock inputs the programs watch ([controller] inputs), only for a positioner on its own drive:
-positioner_ready, the drive's readiness, waited for before every synchronized block and watched by an interrupt
-during it."""
+"""The interlock inputs the programs watch ([controller] inputs), only for a cell with an axis on its own drive:
+positioner_ready, the drives' readiness (one input, or one per drive: ``{ E1 = 7, T1 = 8 }``), waited for before
+every synchronized block and watched by an interrupt during it."""
 CANOPEN_ONLY_SIGNALS = ("running",)
 PROGRAM_LANGUAGES = ("krl", "rapid")
 """The program languages a cell may give names of its own for: [controller.krl] and [controller.rapid]."""
@@ -957,7 +958,8 @@ def _parse_controller(r: _Reader, redundant: list[str]) -> dict[str, Any]:
                                  ("inputs", INPUTS, "input (the programs watch")):
             if key in given:
                 _keyed_table(r, given[key], f"{table} {key}", known, what)
-    for target in targets or [None]:
+    # Every language as its programs read it: [controller] alone for one without a table of its own.
+    for target in targets + ([None] if len(targets) < len(PROGRAM_LANGUAGES) else []):
         merged, where = target_controller(controller, target)
         if "signals" in merged:
             signals = merged["signals"]
@@ -1015,6 +1017,13 @@ def _ready_inputs(r: _Reader, value: Any, key: str, own: tuple[str, ...]) -> Non
         if missing:
             raise r.fail(f"{key}.{missing[0]}", f"missing: one input per axis on its own drive "
                                                 f"({', '.join(own)}), each fed by its drive's ready_frame")
+        seen: dict[Any, str] = {}
+        for axis, given in value.items():
+            same = given.upper() if isinstance(given, str) else given
+            if same in seen:
+                raise r.fail(f"{key}.{seen[same]} and {key}.{axis}", f"both are {given!r}: each drive's readiness "
+                                                                     "needs an input of its own")
+            seen[same] = axis
     elif len(own) > 1:
         example = ", ".join(f"{a} = ..." for a in own)
         raise r.fail(key, f"{value!r} is one input and {len(own)} axes are on their own drives "

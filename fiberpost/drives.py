@@ -210,21 +210,51 @@ def drive_for(cell: "Cell", axis: str | None = None) -> Drive:
     return drive
 
 
+SHARED_FRAMES = ("start_trigger", "running_frame")
+"""The frames of the robot's one sync output and one running output: every drive's stream starts on the same
+trigger and watches the same running frame."""
+
+
 def check_program_drives(cell: "Cell") -> None:
-    """The robot programs can leave out the positioner's one axis on its own drive (a cell with one redundant
-    axis), not yet one of several: their external axes are the controller's E1.. in the cell's order, and
-    the interlocks (sync, running, positioner_ready) are the positioner's. CellError, before anything is
-    planned, for a cell with several redundant axes and one of them on CANopen: give the cell no [controller]
-    vendor (co-simulation and CAN streams only), or let the controller drive that axis."""
-    if not cell.multi_axis:
-        return
+    """What the robot programs cannot do with the drives of the axes on their own drives (the programs leave
+    those axes out and guard the motion for all of them, docs/programs.md): the program has one sync output
+    and one running output, so every such drive that gives a ``start_trigger`` (or ``running_frame``) gives
+    the same frame; each drive's ``ready_frame`` feeds its own positioner_ready input, so no two share an
+    identifier; and no frame of one drive is an identifier of another's node. CellError, before anything is
+    planned, naming the file, both tables and the frames."""
+    from .canbus.sender import parse_trigger
+    from .canbus.stream import node_identifiers
+
     own = [d for d in cell.drives if cell.on_canopen(d.axis)]
-    if own:
-        keys = ", ".join(("[track] drive" if d.linear else "[positioner] drive") + f" (for {d.axis})" for d in own)
-        raise CellError(f"{cell.path}: {keys}: is \"canopen\" in a cell with several redundant axes "
-                        f"({', '.join(cell.redundant)}); the robot programs cannot leave an axis on its own drive "
-                        "out of several yet: drive it from the controller, or write no program (no [controller] "
-                        "vendor, no --target) for the co-simulation and the CAN streams alone")
+    frames = {d.axis: {key: parse_trigger(d.get(key), f"{cell.path}: {d.where} {key}")
+                       for key in (*SHARED_FRAMES, "ready_frame") if d.get(key) is not None} for d in own}
+    for key in SHARED_FRAMES:
+        given = [(d, frames[d.axis][key]) for d in own if key in frames[d.axis]]
+        for d, frame in given[1:]:
+            if frame != given[0][1]:
+                first, first_frame = given[0]
+                output = "sync" if key == "start_trigger" else "running"
+                raise CellError(f"{cell.path}: {d.where} {key}: {frame} is not {first.where}'s {first_frame}: the "
+                                f"robot program's one {output} output makes one frame on the bus, for every "
+                                "drive's stream; give the drives one")
+    ready = [(d, frames[d.axis]["ready_frame"]) for d in own if "ready_frame" in frames[d.axis]]
+    for k, (d, frame) in enumerate(ready):
+        for other, second in ready[k + 1:]:
+            if frame.can_id == second.can_id:
+                raise CellError(f"{cell.path}: {other.where} ready_frame: {second} shares the identifier "
+                                f"0x{frame.can_id:03X} with {d.where}'s ready_frame {frame}: each drive's ready "
+                                "frame feeds its own positioner_ready input")
+    for d in own:
+        for other in own:
+            node = node_number(other.get("node_id"))
+            if other is d or node is None:
+                continue
+            taken = node_identifiers(node)
+            for key, frame in frames[d.axis].items():
+                if frame.can_id in taken:
+                    owner = taken[frame.can_id].replace("the drive's", f"{other.where} node {node}'s")
+                    raise CellError(f"{cell.path}: {d.where} {key}: {frame} is on 0x{frame.can_id:03X}, the "
+                                    f"identifier of {owner}: each frame needs an identifier no node uses")
 
 
 def stream_file(drives: tuple[Drive, ...], axis: str) -> str:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -66,13 +67,29 @@ def track_cell(folder: Path, name: str, drives: str | None = None, replace: dict
 
 NO_PROGRAM = {'vendor = "kuka"\n': ""}
 T1_CANOPEN = {"step_mm = 10.0\n": 'step_mm = 10.0\ndrive = "canopen"\n'}
+E1_CANOPEN = {'drive = "controller"                    # E1': 'drive = "canopen"                    # E1'}
+KRL_SIGNALS = "signals = { feed = 1, cut = 2, compaction = 3 }"
+INTERLOCKS = {KRL_SIGNALS: "signals = { feed = 1, cut = 2, compaction = 3, sync = 4, running = 5 }\n"
+                           "inputs = { positioner_ready = 7 }",
+              'compaction = "doCompact" }': 'compaction = "doCompact", sync = "doSync", running = "doRunning" }\n'
+                                            'inputs = { positioner_ready = "diReady" }'}
+"""The interlocks of a cell with one axis on its own drive: sync, running and the drive's positioner_ready,
+KRL's in [controller], RAPID's in [controller.rapid]."""
+TWO_READY = {"inputs = { positioner_ready = 7 }": "inputs = { positioner_ready = { E1 = 7, T1 = 8 } }",
+             'inputs = { positioner_ready = "diReady" }':
+                 'inputs = { positioner_ready = { E1 = "diReadyE1", T1 = "diReadyT1" } }'}
+"""One positioner_ready input per drive, for a cell with E1 and T1 on their own drives."""
+T1_FRAMES = {"trigger_latency_ms = 0.5\n": 'trigger_latency_ms = 0.5\nstart_trigger = "1F0#01"\n'
+                                           'running_frame = "1F1#01"\nready_frame = "1F2#01"\n'}
 
 
 @pytest.fixture(scope="module")
 def cells(tmp_path_factory) -> dict[str, Path]:
     folder = tmp_path_factory.mktemp("cells")
     return {"drives": track_cell(folder, "drives"),
-            "t1-canopen": track_cell(folder, "t1-canopen", replace={**T1_CANOPEN, **NO_PROGRAM})}
+            "t1-canopen": track_cell(folder, "t1-canopen", replace={**T1_CANOPEN, **INTERLOCKS, **T1_FRAMES}),
+            "both-canopen": track_cell(folder, "both-canopen",
+                                       replace={**T1_CANOPEN, **E1_CANOPEN, **INTERLOCKS, **TWO_READY})}
 
 
 @pytest.fixture(scope="module")
@@ -168,14 +185,127 @@ def test_a_drive_value_is_checked_where_it_is_used_naming_its_table(cells, tmp_p
         cosimulate(cell, traj, axis="T1")
 
 
-def test_programs_of_a_cell_with_an_axis_on_its_own_drive_among_several_are_refused_before_planning(tmp_path):
+# The programs of a cell with axes on their own drives.
+
+def test_a_t1_canopen_cells_programs_carry_e1_alone_and_read_back_as_the_trajectory(cells):
+    from fiberpost.drives import check_program_drives
+    from fiberpost.post import post_program, program_axis_problems, read_program
+
+    cell = load_cell(cells["t1-canopen"])
+    assert cell.external_axes == {"E1": 1}
+    check_program_drives(cell)                 # nothing the programs cannot do
+    traj = read_trajectory_csv(TRACK_TRAJ, cell.axes)
+    for target in ("krl", "rapid"):
+        _, files = post_program(cell, traj, target)
+        program = read_program(cell, files, target, "FP_TRACK_HELIX20")
+        assert program.axes == ("A1", "A2", "A3", "A4", "A5", "A6", "E1") and program.q.shape == (traj.knots, 7)
+        assert program_axis_problems(cell, [traj], files, target, "FP_TRACK_HELIX20") == []
+    dat = post_program(cell, traj, "krl")[1]["FP_TRACK_HELIX20.dat"]
+    assert "DECL E6AXIS XP1={A1 " in dat and " E2 " not in dat
+    mod = post_program(cell, traj, "rapid")[1]["FP_TRACK_HELIX20.mod"]
+    assert "ActUnit STN1;" in mod and "TRACK1" not in mod
+    assert "the positioner is mechanical unit STN1, external axis eax_a; T1 is on its own drive (streamed on CAN)" \
+        in mod
+    e1 = math.degrees(traj.q[0, 6])
+    assert re.search(rf"CONST jointtarget jP1 := \[\[[^\]]*\], \[{e1:.3f}, 9E9, 9E9, 9E9, 9E9, 9E9\]\];", mod)
+
+
+def test_the_programs_guard_the_motion_for_the_drive_of_t1(cells):
+    from fiberpost.post import krl, rapid
+
+    cell = load_cell(cells["t1-canopen"])
+    traj = read_trajectory_csv(TRACK_TRAJ, cell.axes)
+    src = krl.emit(cell, traj)["FP_TRACK_HELIX20.src"].splitlines()
+    for line in ("INTERRUPT DECL 22 WHEN NOT $IN[7] DO FP_NOT_READY()", "; Wait for the drive of T1: positioner_ready.",
+                 "WAIT FOR $IN[7]", "FP_COURSE_ON = TRUE",
+                 "TRIGGER WHEN PATH = 0 ONSTART DELAY = 0 DO $OUT[4] = TRUE ; sync: the stream of T1 starts",
+                 "; STOPPED: the drive of T1 is not ready. Cancel the program; cut, lift, restart from a course."):
+        assert line in src, line
+    mod = rapid.emit(cell, traj)["FP_TRACK_HELIX20.mod"]
+    for line in ("WaitDI diReady, 1;", "ISignalDI diReady, 0, fpReady;", "TriggIO trigS, 0 \\Start \\DOp:=doSync, 1;",
+                 'ErrWrite "fiberpost: drive of T1 not ready"'):
+        assert line in mod, line
+
+
+def test_with_e1_and_t1_on_their_own_drives_the_points_are_the_robots_and_each_drive_is_watched(cells):
+    from fiberpost.post import krl, post_program, program_axis_problems, rapid
+
+    cell = load_cell(cells["both-canopen"])
+    assert cell.external_axes == {}
+    traj = read_trajectory_csv(TRACK_TRAJ, cell.axes)
+    _, files = post_program(cell, traj)
+    assert program_axis_problems(cell, [traj], files, "krl", "FP_TRACK_HELIX20") == []
+    program = krl.read(files, "FP_TRACK_HELIX20", cell.axes, cell.external_axes)
+    assert program.axes == cell.axes[:6] and program.q.shape == (traj.knots, 6)
+    dat, src = files["FP_TRACK_HELIX20.dat"], files["FP_TRACK_HELIX20.src"].splitlines()
+    assert "DECL AXIS XP1={A1 " in dat and "E6AXIS" not in dat and not any("$VEL_EXTAX" in line for line in src)
+    assert "; Axis values in degrees (A1..A6; E1 and T1 are on their own drives, streamed on CAN); segment times " \
+           "imposed with TIME_BLOCK." in src
+    for line in ("INTERRUPT DECL 22 WHEN NOT $IN[7] DO FP_NOT_READY()",
+                 "INTERRUPT DECL 23 WHEN NOT $IN[8] DO FP_NOT_READY()", "WAIT FOR $IN[7]", "WAIT FOR $IN[8]",
+                 "INTERRUPT ON 23", "INTERRUPT OFF 23"):
+        assert line in src, line
+    _, files = post_program(cell, traj, "rapid")
+    assert program_axis_problems(cell, [traj], files, "rapid", "FP_TRACK_HELIX20") == []
+    mod = files["FP_TRACK_HELIX20.mod"]
+    assert "ActUnit" not in mod
+    for line in ("VAR intnum fpReadyE1;", "VAR intnum fpReadyT1;", "ISignalDI diReadyE1, 0, fpReadyE1;",
+                 "ISignalDI diReadyT1, 0, fpReadyT1;", "IDelete fpReadyT1;", "WaitDI diReadyT1, 1;"):
+        assert line in mod, line
+    assert len(rapid.read_sync(mod)) == 1
+
+
+def test_a_robtarget_on_a_track_on_its_own_drive_is_the_tcp_in_the_robots_base_frame_unshifted(cells):
+    from fiberpost.kinematics import forward
+    from fiberpost.post import rapid
+    from fiberpost.post.base import printed_point
+
+    cell = load_cell(cells["t1-canopen"])
+    traj = read_trajectory_csv(TRACK_TRAJ, cell.axes)
+    point = printed_point(cell, "jP1", traj.q[0], 0.0)
+    assert abs(point.values[7]) > 1000                       # the track stands 1.5 m and more from its zero
+    target = rapid.robtarget(cell, point, 6)
+    trans = np.array([float(v) for v in re.match(r"\[\[([^\]]*)\]", target).group(1).split(",")])
+    tcp = forward(cell, np.radians(point.values[:6])) @ cell.tcp
+    np.testing.assert_allclose(trans, tcp[:3, 3] * 1000.0, atol=5e-4 + 1e-9)    # the controller knows no track
+    assert target.endswith(f"[{point.values[6]:.3f}, 9E9, 9E9, 9E9, 9E9, 9E9]]")
+
+
+@pytest.mark.parametrize("inputs, message", [
+    ("{ positioner_ready = 7 }", r"\[controller\] inputs\.positioner_ready: 7 is one input and 2 axes are on their "
+                                 r"own drives \(E1, T1\): give one per drive, \{ E1 = \.\.\., T1 = \.\.\. \}"),
+    ("{ positioner_ready = { E1 = 7 } }", r"inputs\.positioner_ready\.T1: missing: one input per axis on its own "
+                                          r"drive \(E1, T1\)"),
+    ("{ positioner_ready = { E1 = 7, T1 = 8, E2 = 9 } }",
+     r"inputs\.positioner_ready\.E2: is no axis on its own drive \(those: E1, T1\)"),
+    ("{ positioner_ready = { E1 = 7, T1 = 7 } }",
+     r"inputs\.positioner_ready\.E1 and \[controller\] inputs\.positioner_ready\.T1: both are 7"),
+], ids=["one-for-two", "missing", "unknown-axis", "same-input"])
+def test_positioner_ready_is_one_input_per_drive(tmp_path, inputs, message):
+    path = track_cell(tmp_path, "ready", replace={**T1_CANOPEN, **E1_CANOPEN, **INTERLOCKS, **TWO_READY})
+    path.write_text(path.read_text().replace("inputs = { positioner_ready = { E1 = 7, T1 = 8 } }", f"inputs = {inputs}"))
+    with pytest.raises(CellError, match=message):
+        load_cell(path, check_kinematics=False)
+
+
+@pytest.mark.parametrize("frames, message", [
+    ('start_trigger = "1F3#01"\n', r"\[drive\.T1\] start_trigger: 1F3#01 is not \[drive\.E1\]'s 1F0#01: the robot "
+                                   r"program's one sync output makes one frame on the bus"),
+    ('ready_frame = "1F2#02"\n', r"\[drive\.T1\] ready_frame: 1F2#02 shares the identifier 0x1F2 with "
+                                 r"\[drive\.E1\]'s ready_frame 1F2#01: each drive's ready frame feeds its own "
+                                 r"positioner_ready input"),
+    ('ready_frame = "181#01"\n', r"\[drive\.T1\] ready_frame: 181#01 is on 0x181, the identifier of \[drive\.E1\] node "
+                                 r"1's TPDO1"),
+], ids=["two-triggers", "one-ready-id", "another-nodes-id"])
+def test_the_drives_frames_must_agree_with_the_one_program(tmp_path, frames, message):
     from fiberpost.drives import check_program_drives
 
-    cell = load_cell(track_cell(tmp_path, "prog", replace=T1_CANOPEN))
-    with pytest.raises(CellError, match=r'\[track\] drive \(for T1\): is "canopen" in a cell with several '
-                                        r"redundant axes \(E1, T1\); the robot programs cannot leave"):
+    e1 = E1_DRIVE + 'start_trigger = "1F0#01"\nready_frame = "1F2#01"\n'
+    t1 = T1_DRIVE + frames + ("" if "start_trigger" in frames else 'start_trigger = "1F0#01"\n')
+    cell = load_cell(track_cell(tmp_path, "frames", e1 + "\n" + t1,
+                                {**T1_CANOPEN, **E1_CANOPEN, **INTERLOCKS, **TWO_READY}), check_kinematics=False)
+    with pytest.raises(CellError, match=message):
         check_program_drives(cell)
-    check_program_drives(load_cell(track_cell(tmp_path, "both-controller")))
 
 
 # One FMU per axis.
@@ -283,7 +413,8 @@ def test_can_asks_for_the_axis_when_the_cell_has_several_drives(cells, tmp_path)
 
 @pytest.fixture(scope="module")
 def short_run(cells, tmp_path_factory, fmu_cache):
-    """`fiberpost run` of the T1-on-CANopen cell (no program) along the first 40 frames of its helix."""
+    """`fiberpost run` of the T1-on-CANopen cell along the first 40 frames of its helix: program, co-simulation
+    and stream."""
     folder = tmp_path_factory.mktemp("run")
     task = folder / "short.csv"
     task.write_text("\n".join((cells_dir() / "kr210-track-mandrel" / "helix20_3m.csv").read_text()
@@ -305,6 +436,20 @@ def test_run_writes_the_stream_of_the_canopen_axis_only_and_cosimulates_both(sho
     assert record["drift_budget"]["within"] and "drive_deceleration_mm_s2" in record["quick_stop_slip"]
     assert list(summary["cosim"]["axes"]) == ["E1", "T1"]
     assert "CAN stream for the T1 drive (node 2)" in run.stdout
+
+
+def test_runs_program_carries_the_controllers_e1_alone_and_starts_the_t1_stream_on_sync(short_run, cells):
+    from fiberpost.post import krl, program_axis_problems
+
+    run, out = short_run
+    cell = load_cell(cells["t1-canopen"])
+    traj = read_trajectory_csv(out / "plan" / "trajectory.csv", cell.axes)
+    files = {p.name: p.read_text() for p in (out / "krl").iterdir()}
+    assert sorted(files) == ["FP_TRACK_HELIX20.dat", "FP_TRACK_HELIX20.src", "FP_TRACK_HELIX20_sps.txt"]
+    assert program_axis_problems(cell, [traj], files, "krl", "FP_TRACK_HELIX20") == []
+    program = krl.read(files, "FP_TRACK_HELIX20", cell.axes, cell.external_axes)
+    assert program.axes == cell.axes[:7] and program.sync == ((0, 4),)     # sync at the first timed point
+    assert json.loads((out / "summary.json").read_text())["program"]["target"] == "krl"
 
 
 def test_runs_t1_stream_is_the_planned_trajectorys_t1(short_run, cells):
@@ -407,13 +552,15 @@ def test_an_e2_drive_is_the_positioners_and_canopen_needs_it(cell_copy, tmp_path
 
 # cell check and cell new know the tables.
 
-def test_cell_check_says_what_each_drive_is_and_refuses_a_program_it_cannot_write(cells, tmp_path):
+def test_cell_check_says_what_each_drive_is_and_refuses_frames_the_program_cannot_make(cells, tmp_path):
     run = fiberpost("cell", "check", str(cells["t1-canopen"]))
     assert run.returncode == 0, run.stderr
     assert "drive [drive.T1] of T1: node 2, lead 20.0 mm, load 2000.0 kg; the axis is on this drive" in run.stdout
-    with_program = track_cell(tmp_path, "with-program", replace=T1_CANOPEN)
-    run = fiberpost("cell", "check", str(with_program))
-    assert run.returncode == 1 and "the robot programs cannot leave an axis on its own drive out" in run.stderr
+    e1 = E1_DRIVE + 'start_trigger = "1F5#01"\n'
+    two = track_cell(tmp_path, "two-triggers", e1 + "\n" + T1_DRIVE,
+                     {**T1_CANOPEN, **E1_CANOPEN, **INTERLOCKS, **TWO_READY, **T1_FRAMES})
+    run = fiberpost("cell", "check", str(two))
+    assert run.returncode == 1 and "the robot program's one sync output makes one frame on the bus" in run.stderr
 
 
 def test_cell_new_like_a_cell_with_drives_per_axis_keeps_the_positioners(cells, tmp_path):

@@ -46,17 +46,45 @@ class PostOptions:
     speed_scale: float = 1.0           # the trajectory's speed scale (PlanOptions.speed_scale), said in the header
 
 
-def positioner_in_program(cell: Cell) -> bool:
-    """Whether the programs move the positioner: E1 (KRL) / ``eax_a`` (RAPID) when the controller drives it
-    (``[positioner] drive = "controller"``); a positioner on its own CANopen drive gets its set points from the
-    CAN stream, and the programs carry the robot axes only."""
-    return cell.positioner_drive == "controller"
+def own_drive_axes(cell: Cell) -> tuple[str, ...]:
+    """The redundant axes on their own CANopen drives, in the cell's order (``[positioner] drive``, ``[track]
+    drive`` = "canopen"): the programs leave them out of their points (their CAN streams carry them, started by
+    the sync output) and guard the synchronized motion (docs/programs.md, interlocks)."""
+    return tuple(a for a in cell.redundant if cell.on_canopen(a))
+
+
+def own_drive_words(cell: Cell) -> dict[str, str]:
+    """How the programs' comments name the axes on their own drives: a one-axis cell's positioner in the words
+    its programs always had ("the positioner's drive"), the axes by name on a cell of several redundant axes
+    ("the drive of E1 or T1"). Keys: ``axes`` (... on its own drive / are on their own drives), ``stream``
+    (whose CAN stream follows the plan), ``starts`` (whose stream the sync output starts), ``drive``."""
+    own = own_drive_axes(cell)
+    if not cell.multi_axis:
+        return {"axes": "the positioner is on its own drive", "stream": "the positioner's CAN stream follows",
+                "starts": "the positioner's stream starts", "drive": "the positioner's drive"}
+    if len(own) == 1:
+        return {"axes": f"{own[0]} is on its own drive", "stream": f"the CAN stream of {own[0]} follows",
+                "starts": f"the stream of {own[0]} starts", "drive": f"the drive of {own[0]}"}
+    both = ", ".join(own[:-1]) + f" and {own[-1]}"
+    either = ", ".join(own[:-1]) + f" or {own[-1]}"
+    return {"axes": f"{both} are on their own drives", "stream": f"the CAN streams of {both} follow",
+            "starts": f"the streams of {both} start", "drive": f"the drive of {either}"}
+
+
+def ready_inputs(cell: Cell, ready: dict) -> list[dict]:
+    """The positioner_ready inputs the programs watch (``ready``: {axis: input}, :func:`names.program_names`),
+    each with its key (``positioner_ready``, or ``positioner_ready.T1`` for one of several drives' inputs), the
+    axis and the words for its drive (:func:`own_drive_words`)."""
+    several = len(ready) > 1
+    words = own_drive_words(cell)
+    return [{"input": value, "axis": axis, "key": f"positioner_ready.{axis}" if several else "positioner_ready",
+             "drive": f"the drive of {axis}" if several else words["drive"]} for axis, value in ready.items()]
 
 
 def program_axes(cell: Cell) -> tuple[str, ...]:
     """The axes a program of the cell prints, in the cell's order: A1..An and every redundant axis the
-    controller drives (:attr:`Cell.external_axes`: E1 unless the positioner is on its own drive,
-    :func:`positioner_in_program`; E2, T1)."""
+    controller drives (:attr:`Cell.external_axes`: every one but those on their own drives,
+    :func:`own_drive_axes`)."""
     return cell.axes[:cell.robot_dof] + tuple(cell.external_axes)
 
 

@@ -1,5 +1,5 @@
 """KUKA KRL (KSS 8.x): a .src and a .dat of the same name, the course as a PTP_SPLINE block of SPTP E6AXIS points
-(AXIS points, the robot's axes only, when the positioner is on its own drive).
+(AXIS points, the robot's axes only, when every redundant axis is on its own drive).
 
 Segment times are imposed with TIME_BLOCK: after each SPTP its segment's
 planned time in seconds as ``TIME_BLOCK PART``, and the course time, their
@@ -26,8 +26,8 @@ from ..trajectory import Trajectory
 from ..units import is_linear
 from .names import program_names
 from .base import (PostError, PostOptions, ProgramPoint, Templates, check_files, check_points, pack_units,
-                   external_slots, part_names, part_views, ply_parts, positioner_in_program, program_points,
-                   program_units, split_ply_parts)
+                   external_slots, own_drive_axes, own_drive_words, part_names, part_views, ply_parts, program_points,
+                   program_units, ready_inputs, split_ply_parts)
 
 MAX_LINES = None
 """KUKA documents no line limit per file: a program is split only when --max-lines asks for it (RoboDK's KRC4 post
@@ -148,27 +148,35 @@ def _setup(cell: Cell) -> dict:
                      "load": f"{{M {cell.tool_mass:.3f}, CM {_frame(cog)}, J {{X {jx:.6f}, Y {jy:.6f}, Z {jz:.6f}}}}}"},
             "robot_axes": cell.robot_dof, "external_axes": bool(slots),
             "external_numbers": [n for n, _, _ in slots], "axes_note": _axes_note(cell, slots),
+            "own_drives_note": own_drive_words(cell)["axes"] if own_drive_axes(cell) else None,
             "axis_type": "E6AXIS" if slots else "AXIS"}
 
 
 def _axes_note(cell: Cell, slots: tuple) -> str:
     """What the points hold, for the program's comment: "degrees (A1..A6, E1)" on a cell of one external
-    axis E1, else each external axis with the cell's axis it carries, the linear ones' unit said."""
-    if [(n, a) for n, a, _ in slots] == [(1, "E1")]:
+    axis E1, else each external axis with the cell's axis it carries, the linear ones' unit said, and the axes
+    on their own drives."""
+    if [(n, a) for n, a, _ in slots] == [(1, "E1")] and not own_drive_axes(cell):
         return "degrees (A1..A6, E1)"
     linear = [a for _, a, _ in slots if is_linear(a)]
     carried = "".join(f", E{n} = {a}" for n, a, _ in slots)
-    return (f"degrees{''.join(f', {a} in mm' for a in linear)} (A1..A{cell.robot_dof}{carried})")
+    own = f"; {own_drive_words(cell)['axes']}, streamed on CAN" if own_drive_axes(cell) else ""
+    return f"degrees{''.join(f', {a} in mm' for a in linear)} (A1..A{cell.robot_dof}{carried}){own}"
 
 
 def _guards(cell: Cell, checked: dict) -> dict | None:
-    """The interlocks of a positioner on its own drive (None when the controller drives it): the override's
-    interrupt, the positioner_ready input's (its number, or None) and whether signals.running is made of the
-    program's flag (docs/programs.md, operational interlocks)."""
-    if positioner_in_program(cell):
+    """The interlocks of the axes on their own drives (None when the controller drives every axis): the
+    override's interrupt; the positioner_ready inputs (``readies``: one per drive, each with its interrupt,
+    22, 23, ...; ``ready`` and ``not_ready``: the first's number and interrupt, or None); whether
+    signals.running is made of the program's flag; and the comments' words for the drives
+    (:func:`own_drive_words`), docs/programs.md, operational interlocks."""
+    if not own_drive_axes(cell):
         return None
+    readies = [dict(r, interrupt=READY_INTERRUPT + k) for k, r in enumerate(ready_inputs(cell, checked["ready"]))]
     return {"override": OVERRIDE_INTERRUPT, "not_ready": READY_INTERRUPT,
-            "ready": checked["inputs"].get("positioner_ready"), "running": "running" in checked["signals"]}
+            "ready": readies[0]["input"] if readies else None, "readies": readies,
+            "ready_keys": " or ".join(r["key"] for r in readies), "running": "running" in checked["signals"],
+            "words": own_drive_words(cell)}
 
 
 def sps_lines(running: int) -> str:

@@ -53,10 +53,11 @@ RAPID_RESERVED = frozenset("""
 identifiers are case-insensitive."""
 RAPID_OWN = frozenset("main MoveAbsJ SetDO ActUnit DeactUnit jointtarget tooldata fine z1 v100 v1000 "
                       "tFiberHead TriggJ TriggIO SetGO SetAO triggdata robtarget wobj0 intnum fpOverride fpReady "
-                      "fpOverrideTrap fpReadyTrap OpMode CSpeedOverride WaitDI ITimer ISignalDI IDelete StopMove "
-                      "ErrWrite".upper().split())
+                      "fpReadyE1 fpReadyE2 fpReadyT1 fpOverrideTrap fpReadyTrap OpMode CSpeedOverride WaitDI ITimer "
+                      "ISignalDI IDelete StopMove ErrWrite".upper().split())
 """Names the modules fiberpost writes use themselves: the routine main, the instructions, data types, speed and
-zone data they name, the tool, the guards' interrupts and traps (a positioner on its own drive)."""
+zone data they name, the tool, the guards' interrupts and traps (axes on their own drives: fpReady, or one
+fpReady<axis> per drive)."""
 RAPID_POINTS = re.compile(r"j(P\d+|C\d+[LP]\d+|Approach|Retract|C\d+Approach|C\d+Retract)", re.IGNORECASE)
 
 _RULES = {

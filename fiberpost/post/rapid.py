@@ -1,9 +1,10 @@
 """ABB RAPID (IRC5): one .mod with a jointtarget per point and MoveAbsJ moves whose times are imposed with \\T.
 
 The positioner is its own mechanical unit (``[controller] unit``, activated
-with ActUnit) and external axis ``eax_a``; unused external axes hold 9E9. A
-positioner on its own drive (``[positioner] drive = "canopen"``) is no unit of
-the controller: ``eax_a`` holds 9E9 too and no ActUnit/DeactUnit is written. The
+with ActUnit) and external axis ``eax_a``; unused external axes hold 9E9. An
+axis on its own drive (``[positioner] drive``, ``[track] drive`` = "canopen")
+is no axis of the controller: its external axis holds 9E9 too and no
+ActUnit/DeactUnit is written for its unit. The
 course moves have a small zone (z1) inside and fine at both ends.
 
 Tows (:func:`fiberpost.tows.tow_switches`): a course segment on which tows are
@@ -36,15 +37,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import __version__
-from ..cell import Cell
+from ..cell import Cell, target_controller
 from ..kinematics import forward
 from ..trajectory import Trajectory
 from ..units import is_linear
 from .krl import HEAT_DECIMALS, heater_commands
 from .names import IllegalName, program_names
 from .base import (PostError, PostOptions, ProgramPoint, Templates, check_files, check_points, external_slots,
-                   pack_units, part_names, part_views, ply_parts, positioner_in_program, program_points,
-                   program_units, split_moving, split_ply_parts)
+                   own_drive_axes, own_drive_words, pack_units, part_names, part_views, ply_parts, program_points,
+                   program_units, ready_inputs, split_moving, split_ply_parts)
 
 MAX_LINES = 5000
 """Per module. ABB documents no line limit (RAPID checks program memory when a module is loaded: ERR_PRGMEMFULL);
@@ -151,9 +152,10 @@ def robtarget(cell: Cell, point: ProgramPoint, dof: int) -> str:
     the axis values as printed, in the robot's base frame (mm, 3 decimals; quaternion w, x, y, z, 6
     decimals), :func:`confdata`, the external axes as in the jointtarget (:func:`_external`). On a track, the
     base frame where the track stands at 0: the track's unit moves the robot's base frame, and the
-    robtarget's position is where the track at its value carries the TCP."""
+    robtarget's position is where the track at its value carries the TCP; a track on its own drive moves no
+    frame the controller knows, and the TCP is in the robot's base frame as it stands."""
     tcp = forward(cell, np.radians(point.values[:dof])) @ cell.tcp
-    if cell.track is not None:
+    if cell.track is not None and not cell.on_canopen(cell.track.name):
         carried = np.asarray(point.values[cell.axes.index(cell.track.name)]) / 1000.0 * cell.track.direction
         tcp[:3, 3] += cell.robot_base[:3, :3].T @ carried
     trans = ", ".join(_printed(v, 3) for v in tcp[:3, 3] * 1000.0)
@@ -170,7 +172,8 @@ def _tow_group(cell: Cell, checked: dict) -> str:
     if group is None:
         raise PostError(f"{where}the course switches tows and the cell has no [head] or no [controller] "
                         "tow_outputs: give the name of the group output (one bit per tow, tow 1 = bit 0)")
-    _not_own(group, checked, f"{where}[controller] tow_outputs")
+    table = target_controller(cell.controller, "rapid")[1].get("tow_outputs", "[controller]")
+    _not_own(group, checked, f"{where}{table} tow_outputs")
     return group
 
 
@@ -318,23 +321,34 @@ def _units(cell: Cell, names: dict) -> dict:
         where = (f"external axis eax_{EAX[axes[0][0] - 1]}" if len(axes) == 1
                  else ", ".join(f"{a} in eax_{EAX[n - 1]}" for n, a in axes))
         notes.append(f"the {what} is mechanical unit {unit}, {where}" + (", in mm" if is_linear(axes[0][1]) else ""))
+    if own_drive_axes(cell):
+        words = own_drive_words(cell)["axes"]
+        notes.append(f"{words} (streamed on CAN)" if slots else
+                     f"{words} (streamed on CAN), {'eax_a' if not cell.multi_axis else 'every external axis'} 9E9")
     return {"mechanical_units": list(units), "axes_note": "; ".join(notes)}
 
 
 def _guards(cell: Cell, names: dict) -> dict | None:
-    """The interlocks of a positioner on its own drive (None when the controller drives it): the override's
-    timer (:data:`OVERRIDE_TIMER`), the positioner_ready input (its name, or None) and signals.running (the
-    program's flag output, or None), docs/programs.md."""
-    if positioner_in_program(cell):
+    """The interlocks of the axes on their own drives (None when the controller drives every axis): the
+    override's timer (:data:`OVERRIDE_TIMER`); the positioner_ready inputs (``readies``: one per drive, each
+    with its interrupt number, ``fpReady``, or ``fpReadyE1``, ``fpReadyT1`` for several; ``ready``: the first's
+    name, or None); signals.running (the program's flag output, or None); and the comments' words for the
+    drives (:func:`own_drive_words`, ``title``: the trap's ErrWrite header), docs/programs.md."""
+    if not own_drive_axes(cell):
         return None
-    return {"timer": f"{OVERRIDE_TIMER:g}", "ready": names["inputs"].get("positioner_ready"),
-            "running": names["signals"].get("running")}
+    readies = ready_inputs(cell, names["ready"])
+    for ready in readies:
+        ready["intnum"] = f"fpReady{ready['axis']}" if len(readies) > 1 else "fpReady"
+    words = own_drive_words(cell)
+    return {"timer": f"{OVERRIDE_TIMER:g}", "ready": readies[0]["input"] if readies else None,
+            "readies": readies, "running": names["signals"].get("running"), "words": words,
+            "title": "positioner not ready" if not cell.multi_axis else f"{words['drive'][4:]} not ready"}
 
 
 def _sync_output(cell: Cell, names: dict) -> str | None:
-    """The sync output set by a trigger at the start of every course's first move: a positioner on its own
-    drive only (the controller's positioner keeps the SetDO before the first move)."""
-    return None if positioner_in_program(cell) else names["signals"].get("sync")
+    """The sync output set by a trigger at the start of every course's first move: a cell with axes on their
+    own drives only (a cell whose controller drives every axis keeps the SetDO before the first move)."""
+    return names["signals"].get("sync") if own_drive_axes(cell) else None
 
 
 def emit_ply(cell: Cell, courses: list[Trajectory], links: list, options: PostOptions = PostOptions(),
