@@ -575,7 +575,7 @@ def _program_problems(cell) -> list[str]:
     """What `post` would refuse in the cell's programs (the vendor, program and signal names, the output
     numbers: :func:`fiberpost.post.check_names`) for the vendor's language and every language the cell gives
     names of its own for ([controller.rapid]), so that `cell check` says it before anything is planned."""
-    from .drives import check_program_drives
+    from .canbus.stream import check_program_drives
     from .post import check_names
 
     problems = []

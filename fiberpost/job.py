@@ -8,8 +8,8 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from .canbus.stream import check_program_drives
 from .cell import Cell
-from .drives import check_program_drives
 from .errors import FiberpostError
 from .jsonfile import to_json
 from .output import write_folder

@@ -188,7 +188,7 @@ def test_a_drive_value_is_checked_where_it_is_used_naming_its_table(cells, tmp_p
 # The programs of a cell with axes on their own drives.
 
 def test_a_t1_canopen_cells_programs_carry_e1_alone_and_read_back_as_the_trajectory(cells):
-    from fiberpost.drives import check_program_drives
+    from fiberpost.canbus.stream import check_program_drives
     from fiberpost.post import post_program, program_axis_problems, read_program
 
     cell = load_cell(cells["t1-canopen"])
@@ -298,7 +298,7 @@ def test_positioner_ready_is_one_input_per_drive(tmp_path, inputs, message):
                                  r"1's TPDO1"),
 ], ids=["two-triggers", "one-ready-id", "another-nodes-id"])
 def test_the_drives_frames_must_agree_with_the_one_program(tmp_path, frames, message):
-    from fiberpost.drives import check_program_drives
+    from fiberpost.canbus.stream import check_program_drives
 
     e1 = E1_DRIVE + 'start_trigger = "1F0#01"\nready_frame = "1F2#01"\n'
     t1 = T1_DRIVE + frames + ("" if "start_trigger" in frames else 'start_trigger = "1F0#01"\n')

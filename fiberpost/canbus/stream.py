@@ -26,8 +26,8 @@ import numpy as np
 
 from .. import memory
 from ..cell import Cell
-from ..drives import Drive, drive_for
-from ..errors import FiberpostError
+from ..drives import Drive, drive_for, node_number
+from ..errors import CellError, FiberpostError
 from ..trajectory import Trajectory
 from . import cia402 as co
 
@@ -164,6 +164,52 @@ def cell_frames(cell: Cell, settings: StreamSettings) -> dict:
     elif found["running_frame"] is not None and found["ready_frame"] is not None:
         check_frames(settings, found["running_frame"], None, found["ready_frame"])
     return found
+
+
+SHARED_FRAMES = ("start_trigger", "running_frame")
+"""The frames of the robot's one sync output and one running output: every drive's stream starts on the same
+trigger and watches the same running frame."""
+
+
+def check_program_drives(cell: Cell) -> None:
+    """What the robot programs cannot do with the drives of the axes on their own drives (the programs leave
+    those axes out and guard the motion for all of them, docs/programs.md): the program has one sync output
+    and one running output, so every such drive that gives a ``start_trigger`` (or ``running_frame``) gives
+    the same frame; each drive's ``ready_frame`` feeds its own positioner_ready input, so no two share an
+    identifier; and no frame of one drive is an identifier of another's node. CellError, before anything is
+    planned, naming the file, both tables and the frames."""
+    from .sender import parse_trigger
+
+    own = [d for d in cell.drives if cell.on_canopen(d.axis)]
+    frames = {d.axis: {key: parse_trigger(d.get(key), f"{cell.path}: {d.where} {key}")
+                       for key in (*SHARED_FRAMES, "ready_frame") if d.get(key) is not None} for d in own}
+    for key in SHARED_FRAMES:
+        given = [(d, frames[d.axis][key]) for d in own if key in frames[d.axis]]
+        for d, frame in given[1:]:
+            if frame != given[0][1]:
+                first, first_frame = given[0]
+                output = "sync" if key == "start_trigger" else "running"
+                raise CellError(f"{cell.path}: {d.where} {key}: {frame} is not {first.where}'s {first_frame}: the "
+                                f"robot program's one {output} output makes one frame on the bus, for every "
+                                "drive's stream; give the drives one")
+    ready = [(d, frames[d.axis]["ready_frame"]) for d in own if "ready_frame" in frames[d.axis]]
+    for k, (d, frame) in enumerate(ready):
+        for other, second in ready[k + 1:]:
+            if frame.can_id == second.can_id:
+                raise CellError(f"{cell.path}: {other.where} ready_frame: {second} shares the identifier "
+                                f"0x{frame.can_id:03X} with {d.where}'s ready_frame {frame}: each drive's ready "
+                                "frame feeds its own positioner_ready input")
+    for d in own:
+        for other in own:
+            node = node_number(other.get("node_id"))
+            if other is d or node is None:
+                continue
+            taken = node_identifiers(node)
+            for key, frame in frames[d.axis].items():
+                if frame.can_id in taken:
+                    owner = taken[frame.can_id].replace("the drive's", f"{other.where} node {node}'s")
+                    raise CellError(f"{cell.path}: {d.where} {key}: {frame} is on 0x{frame.can_id:03X}, the "
+                                    f"identifier of {owner}: each frame needs an identifier no node uses")
 
 
 def _check_resolution(cell: Cell, s: StreamSettings, radius: float, tolerance: float, source) -> None:

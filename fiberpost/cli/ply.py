@@ -54,7 +54,7 @@ def ply(cell: str, ply_path: str, out: Path, jobs: int | None, scheduler: str | 
     from ..placement import course_placement, prepare_course
     from ..planning.planner import PlanOptions
     from ..ply import plan_ply, ply_files, read_ply, write_ply
-    from ..drives import check_program_drives
+    from ..canbus.stream import check_program_drives
     from ..ply.job import ply_drives, ply_stream_record
     from ..post import PostOptions, check_names, post_ply
     from ..resources import resolve_cell

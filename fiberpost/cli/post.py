@@ -33,7 +33,7 @@ def post(trajectory: Path, cell_spec: str, target: str | None, out: Path, name: 
     every printed value, segment time and implied velocity is checked before anything is written. Files of
     the same program that an earlier, larger one left in OUT are removed.
     """
-    from ..drives import check_program_drives
+    from ..canbus.stream import check_program_drives
     from ..output import write_beside
     from ..post import PostOptions, post_program, program_files
 
