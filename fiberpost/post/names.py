@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import re
 
-from .base import PostError
+from .base import PostError, own_drive_axes
 
 
 class IllegalName(PostError):
@@ -199,7 +199,7 @@ def target_names(cell, name: str | None, target: str, tows: bool = False) -> dic
                           "each with an output of its own (KRL: the first output number, RAPID: a group output)")
     tows_key = f"{at}{label('tow_outputs')}"
     inputs = _flat_inputs(controller.get("inputs") or {})
-    own = tuple(a for a in cell.redundant if cell.on_canopen(a)) if hasattr(cell, "redundant") else ()
+    own = own_drive_axes(cell)
     if target == "krl":
         out["signals"] = {k: krl_output(v, f"{at}{label(f'signals.{k}')}") for k, v in signals.items()}
         out["inputs"] = {k: krl_input(v, f"{at}{label(f'inputs.{k}')}") for k, v in inputs.items()}
