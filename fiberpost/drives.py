@@ -210,23 +210,6 @@ def drive_for(cell: "Cell", axis: str | None = None) -> Drive:
     return drive
 
 
-def check_program_drives(cell: "Cell") -> None:
-    """The robot programs can leave out the positioner's one axis on its own drive (a cell with one redundant
-    axis), not yet one of several: their external axes are the controller's E1.. in the cell's order, and
-    the interlocks (sync, running, positioner_ready) are the positioner's. CellError, before anything is
-    planned, for a cell with several redundant axes and one of them on CANopen: give the cell no [controller]
-    vendor (co-simulation and CAN streams only), or let the controller drive that axis."""
-    if not cell.multi_axis:
-        return
-    own = [d for d in cell.drives if cell.on_canopen(d.axis)]
-    if own:
-        keys = ", ".join(("[track] drive" if d.linear else "[positioner] drive") + f" (for {d.axis})" for d in own)
-        raise CellError(f"{cell.path}: {keys}: is \"canopen\" in a cell with several redundant axes "
-                        f"({', '.join(cell.redundant)}); the robot programs cannot leave an axis on its own drive "
-                        "out of several yet: drive it from the controller, or write no program (no [controller] "
-                        "vendor, no --target) for the co-simulation and the CAN streams alone")
-
-
 def stream_file(drives: tuple[Drive, ...], axis: str) -> str:
     """The CAN stream's file name in ``run``'s can/ folder: ``positioner.log`` for a cell whose one drive is
     the positioner's E1 (as before drives per axis), ``<axis>.log`` (E1.log, T1.log) otherwise."""
