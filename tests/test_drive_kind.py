@@ -84,6 +84,26 @@ def test_a_canopen_cells_rapid_holds_9e9_in_eax_a_and_no_unit_and_reads_back(irb
     np.testing.assert_allclose(np.diff(program.t), np.diff(irb_traj.t), rtol=0, atol=SECONDS)
 
 
+def test_a_canopen_positioners_approach_and_retract_points_keep_e1_where_its_stream_holds_it(irb2400, irb_traj):
+    """The program moves the robot alone onto the course start and off its end; E1's stream holds the course's
+    first (last) E1 meanwhile, so the approach and retract points found and collision-checked are at that E1:
+    on this course the straight lift at the start leaves A5's range, and the tool tilts instead."""
+    from fiberpost.check import reached_frames
+    from fiberpost.collision import scene_for
+    from fiberpost.post.base import end_point, posture_of
+
+    cell = _canopen(irb2400)
+    scene = scene_for(cell)
+    for q in (irb_traj.q[0], irb_traj.q[-1]):
+        point = end_point(cell, q, posture_of(cell, q), scene)
+        assert point[-1] == q[-1]                                  # E1 exactly the course end's
+        lifted = reached_frames(cell, point[None])[0][:3, 3] - reached_frames(cell, q[None])[0][:3, 3]
+        assert np.linalg.norm(lifted) == pytest.approx(cell.approach, abs=1e-6)
+        assert scene.off_the_part().distances(point[None])[0][0] >= scene.clearance
+    controller = end_point(irb2400, irb_traj.q[0], posture_of(irb2400, irb_traj.q[0]), scene_for(irb2400))
+    assert abs(np.degrees(controller[-1] - irb_traj.q[0][-1])) >= 1.0   # the controller's E1 turns to reach it
+
+
 def test_a_controller_cell_keeps_e1_in_both_languages(kr210, kr210_traj, irb2400, irb_traj):
     files = krl.emit(kr210, kr210_traj)
     assert "$VEL_EXTAX[1] = 100" in files["FP_HELIX45.src"] and "$ACC_EXTAX[1] = 100" in files["FP_HELIX45.src"]

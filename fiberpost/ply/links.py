@@ -48,7 +48,6 @@ from ..cell import Cell
 from ..check import check_trajectory, lift_problems, segment_extrema
 from ..collision import Scene, gap_text
 from ..errors import PlanningError
-from ..geometry import rot_x, rot_y
 from ..planning.timing import FIT_TARGET, MIN_SEGMENT_S, fit_knots, time_optimal
 from ..trajectory import Trajectory
 from ..units import to_user_array
@@ -163,7 +162,7 @@ def _ways(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, lift: float, accep
     """The ways tried, in order (a generator: the lifted points are found only when the smooth ways have
     failed): the synchronized move, then bulged towards each via (:func:`_vias`); then through points ``lift``
     above both ends: directly, positioner first, robot first, through each via."""
-    from ..post.base import PostError, lifted_point, posture_of
+    from ..post.base import LIFT_TILTS, PostError, lifted_point, posture_of
 
     yield _Way()
     middle = (q_end + q_start) / 2
@@ -175,8 +174,8 @@ def _ways(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, lift: float, accep
         if cell.multi_axis:
             retract, approach = (_lifted(cell, q, lift, accept) for q in (q_end, q_start))
         else:
-            retract = lifted_point(cell, q_end, posture_of(cell, q_end), lift, accept, _TILTS)
-            approach = lifted_point(cell, q_start, posture_of(cell, q_start), lift, accept, _TILTS)
+            retract = lifted_point(cell, q_end, posture_of(cell, q_end), lift, accept, LIFT_TILTS)
+            approach = lifted_point(cell, q_start, posture_of(cell, q_start), lift, accept, LIFT_TILTS)
     except (PostError, _Collides) as exc:
         failures.append(str(exc))
         return
@@ -189,8 +188,6 @@ def _ways(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, lift: float, accep
         yield _Way(corners=(retract, via, approach))
 
 
-_TILTS = tuple(axis(np.radians(sign * deg)) for deg in (10.0, 20.0, 30.0) for axis in (rot_x, rot_y)
-               for sign in (1, -1))   # off the straight lift, when no straight lifted pose is clear
 _VIA_A2_DEG = (0.0, -15.0, -30.0)     # the arm raised (KUKA/ABB A2 towards the back)
 _VIA_A5_SCALE = (0.5, 0.0)           # the wrist straightened: the head in line with the forearm
 _VIA_SPREAD = (0.1, 0.2, 0.35)       # random vias: offsets as fractions of each robot axis's range

@@ -10,7 +10,6 @@ Everything is checked before any file is written.
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,6 +18,7 @@ import numpy as np
 from ..cell import Cell
 from ..check import reached_frames
 from ..errors import FiberpostError
+from ..geometry import rot_x, rot_y
 from ..kinematics import forward, inverse
 from ..planning.path import solve_path
 from ..planning.timing import MIN_SEGMENT_S
@@ -151,6 +151,12 @@ def program_points(cell: Cell, traj: Trajectory, prefix: str, approach_name: str
 _Q_P_SEARCH = np.radians(np.concatenate([[0.0], np.repeat(np.arange(1, 31), 2) * np.tile([1, -1], 30)]))
 
 
+LIFT_TILTS = tuple(axis(np.radians(sign * deg)) for deg in (10.0, 20.0, 30.0) for axis in (rot_x, rot_y)
+                   for sign in (1, -1))
+"""The tool tilted off the straight lift (in the tool frame), tried in order when no straight lifted pose is
+reachable and clear."""
+
+
 def _scene(cell: Cell, collision: bool):
     from ..collision import scene_for
 
@@ -161,9 +167,11 @@ def end_point(cell: Cell, q: np.ndarray, posture: int, scene=None) -> np.ndarray
     """The approach (or retract) point ``approach_mm`` along tool -Z from the course end q (:func:`lifted_point`);
     with a collision ``scene``, the first whose pose is clear with the roller checked against the part and
     whose move to the course end (straight in joint space, as the program's SPTP / MoveAbsJ) is clear on the
-    edge bound's samples, the roller's contact with the part allowed (it lands there)."""
+    edge bound's samples, the roller's contact with the part allowed (it lands there). E1 on its own drive
+    stays where it is: its CAN stream holds it at the course's ends while the robot approaches and retracts."""
+    hold = cell.on_canopen(cell.redundant[0])
     if scene is None:
-        return lifted_point(cell, q, posture)
+        return lifted_point(cell, q, posture, tilts=LIFT_TILTS, hold=hold)
     off = scene.off_the_part()
 
     def accept(candidates: np.ndarray) -> np.ndarray:
@@ -177,12 +185,12 @@ def end_point(cell: Cell, q: np.ndarray, posture: int, scene=None) -> np.ndarray
         return ok
 
     try:
-        return lifted_point(cell, q, posture, None, accept)
+        return lifted_point(cell, q, posture, None, accept, LIFT_TILTS, hold)
     except PostError:
         pass
     from ..collision import gap_text
 
-    straight = lifted_point(cell, q, posture)
+    straight = lifted_point(cell, q, posture, tilts=LIFT_TILTS, hold=hold)
     move = np.vstack([straight, scene.edge_samples(straight, q)])
     distance, pairs = scene.distances(move)
     worst = int(np.argmin(distance))
@@ -190,18 +198,20 @@ def end_point(cell: Cell, q: np.ndarray, posture: int, scene=None) -> np.ndarray
     raise PostError(f"no clear approach or retract move at the course end {end}: the "
                     f"point {cell.approach * 1000:g} mm along tool -Z or its straight move onto the course collides "
                     f"({pairs[worst]} {gap_text(distance[worst])}, below the clearance {scene.clearance * 1000:g} mm; "
-                    "the positioner turned by up to 30 degrees does not clear it either)")
+                    + ("E1 is held by its own drive's stream" if hold else
+                       "the positioner turned by up to 30 degrees")
+                    + " and the tool tilted by up to 30 degrees do not clear it either)")
 
 
 def lifted_point(cell: Cell, q: np.ndarray, posture: int, distance: float | None = None,
-                 accept=None, tilts: tuple[np.ndarray, ...] = ()) -> np.ndarray:
+                 accept=None, tilts: tuple[np.ndarray, ...] = (), hold: bool = False) -> np.ndarray:
     """The point ``approach_mm`` (or ``distance``, m) along tool -Z from the course end q, same posture and
     turns; ``accept`` (axis values (N, axes) -> bool (N,)) may refuse candidates (a collision filter).
 
     The positioner stays where it is when the lifted pose can be reached so;
     otherwise the nearest q_p within 30 degrees (1-degree steps) that reaches it
     (on a cell of several redundant axes: E1's, E2 and the track staying where
-    they are).
+    they are); with ``hold`` E1 stays too (:func:`end_point` of E1 on its own drive).
     ``tilts`` (3x3 rotations in the tool frame) are tried after the untilted
     tool, in order, when no untilted pose is reachable and accepted.
     """
@@ -209,11 +219,12 @@ def lifted_point(cell: Cell, q: np.ndarray, posture: int, distance: float | None
     frame = reached_frames(cell, q[None])
     frame[:, :3, 3] += lift * frame[:, :3, 2]
     dof = cell.robot_dof
+    search = _Q_P_SEARCH[:1] if hold else _Q_P_SEARCH
     if cell.multi_axis:         # E1 searched, the other redundant axes (E2, the track) where they are
-        q_p = np.repeat(q[None, dof:], len(_Q_P_SEARCH), axis=0)
-        q_p[:, 0] += _Q_P_SEARCH
+        q_p = np.repeat(q[None, dof:], len(search), axis=0)
+        q_p[:, 0] += search
     else:
-        q_p = q[-1] + _Q_P_SEARCH
+        q_p = q[-1] + search
     frames = []
     for tilt in (np.eye(3), *tilts):
         tilted = frame.copy()
@@ -224,7 +235,8 @@ def lifted_point(cell: Cell, q: np.ndarray, posture: int, distance: float | None
     # The task frame is fixed to the part: turning the positioner turns it with the part.
     sol = solve_path(cell, frames, q_p, posture, np.repeat(q[None, :dof], len(q_p), axis=0), singularity_margin=0.0)
     ok = np.flatnonzero(sol.ok)
-    where = f"(posture {posture}, q_p within 30 degrees{', tool tilted' if tilts else ''})"
+    held = f"{cell.redundant[0]} held (on its own drive, its stream holds it)" if hold else "q_p within 30 degrees"
+    where = f"(posture {posture}, {held}{', tool tilted' if tilts else ''})"
     if accept is not None and ok.size:
         ok = ok[accept(sol.q[ok])]
         if ok.size == 0:
