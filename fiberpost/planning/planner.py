@@ -564,8 +564,12 @@ def _plan_course(full_cell: Cell, written: Task, even: SmoothCourse | None, opti
             break
     chosen = candidates[method][1]
     if searched is None and options.collision and method == "dp" and len(built) > 1:
-        clear = _plan_course(full_cell, written, even, options, node_filter, False, None, dp)
-        if clear.method != "dp" and (collisions or clear.trajectory.duration < trajectory.duration):
+        try:
+            clear = _plan_course(full_cell, written, even, options, node_filter, False, None, dp)
+        except PlanningError:        # no clear candidate at all (every degree refused): the DP path stands
+            clear = None
+        if clear is not None and clear.method != "dp" and (collisions or
+                                                           clear.trajectory.duration < trajectory.duration):
             variants.update({f"{name}_clear": value for name, value in clear.variants.items() if name != "dp"})
             trajectory, chosen, method, degree, deviation = (clear.trajectory, clear.path, f"{clear.method}_clear",
                                                              clear.smoothing_degree, clear.path_deviation_max)
