@@ -227,7 +227,9 @@ def test_a_signal_while_waiting_stops_with_a_quick_stop(link, tmp_path, signum, 
                            stderr=subprocess.PIPE, text=True, cwd=Path(__file__).parent)   # the installed package
     assert run.stdout.readline() == "waiting\n", run.stderr.read() if run.poll() is not None else ""
     run.send_signal(signum)
-    out, err = run.communicate(timeout=10)
+    # Under the trigger wait's 30 s: a sender that ignored the signal would still be waiting then (a loaded
+    # machine once took over 10 s to see the signal handled).
+    out, err = run.communicate(timeout=25)
     assert run.returncode == 0, err
     message, words = out.splitlines()
     assert message.startswith(f"{cause}; stopped while waiting for the start trigger, before the course")
