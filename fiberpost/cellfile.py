@@ -463,7 +463,8 @@ def _rebased(name: str, table: dict[str, Any], old_dir: Path, new_dir: Path) -> 
 
 def _limits(urdf: list[dict[str, Any]], example: dict[str, Any], filled: bool) -> list[str]:
     """[limits]: A1..A6 ranges and velocities from the URDF (the example's where the URDF has none, marked),
-    accelerations and E1 from the example cell (marked unless it came with --like)."""
+    accelerations, E1 and a second positioner axis's E2 from the example cell (marked unless it came with
+    --like)."""
     lines = [f"# {_ABOUT['limits']}", "[limits]"]
     for k, entry in enumerate(urdf):
         axis = f"A{k + 1}"
@@ -477,6 +478,9 @@ def _limits(urdf: list[dict[str, Any]], example: dict[str, Any], filled: bool) -
         lines.append(f"{axis} = {_value(values)}" + (f"   {TO_FILL}: {', '.join(missing)}" if missing else ""))
     e1 = example.get("E1", {"min": -270, "max": 270, "velocity": 90.0, "acceleration": 120.0})
     lines.append(f"E1 = {_value(e1)}" + ("" if filled else f"   {TO_FILL}"))
+    for axis in ("E2",):              # a second positioner axis of the example's (its [[positioner.axes]] come too)
+        if isinstance(example.get(axis), dict):
+            lines.append(f"{axis} = {_value(example[axis])}" + ("" if filled else f"   {TO_FILL}"))
     return lines + [""]
 
 

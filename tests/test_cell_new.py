@@ -21,7 +21,8 @@ from fiberpost.resources import cells_dir
 
 from cli_helper import fiberpost
 
-BUNDLED = [("kr210-mandrel", "kr210-mandrel/kr210_r2700_2.urdf"), ("irb2400-mandrel", "irb2400-mandrel/irb2400_10.urdf")]
+BUNDLED = [("kr210-mandrel", "kr210-mandrel/kr210_r2700_2.urdf"), ("irb2400-mandrel", "irb2400-mandrel/irb2400_10.urdf"),
+           ("irb2400-tilt-rotate", "irb2400-mandrel/irb2400_10.urdf")]      # E1 and E2 of a two-axis positioner
 LENGTHS = ("a1", "a2", "b", "c1", "c2", "c3", "c4")
 
 
