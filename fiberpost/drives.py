@@ -210,10 +210,17 @@ def drive_for(cell: "Cell", axis: str | None = None) -> Drive:
     return drive
 
 
-def stream_file(drives: tuple[Drive, ...], axis: str) -> str:
-    """The CAN stream's file name in ``run``'s can/ folder: ``positioner.log`` for a cell whose one drive is
-    the positioner's E1 (as before drives per axis), ``<axis>.log`` (E1.log, T1.log) otherwise."""
-    return "positioner.log" if positioner_only(drives) else f"{axis}.log"
+def stream_file(drives: tuple[Drive, ...], axis: str, one: str = "positioner.log") -> str:
+    """The CAN stream's file name in a can/ folder: ``one`` for a cell whose one drive is the positioner's E1
+    (as before drives per axis: ``run``'s positioner.log, ``ply``'s ply.log), ``<axis>.log`` (E1.log, T1.log)
+    otherwise, the same in both."""
+    return one if positioner_only(drives) else f"{axis}.log"
+
+
+def drives_record(drives: tuple[Drive, ...], records: dict[str, dict]) -> dict:
+    """summary.json's record of the drives (its ``can``, ``cosim``): the one record of a cell whose one drive
+    is the positioner's E1, ``{"axes": {axis: record}}`` otherwise."""
+    return records["E1"] if positioner_only(drives) else {"axes": records}
 
 
 def positioner_only(drives: tuple[Drive, ...]) -> bool:

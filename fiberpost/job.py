@@ -8,8 +8,10 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from .canbus.record import drive_streams, streamed_drives
 from .canbus.stream import check_program_drives
 from .cell import Cell
+from .drives import drives_record
 from .errors import FiberpostError
 from .jsonfile import to_json
 from .output import write_folder
@@ -84,16 +86,11 @@ def run_job(cell: Cell, task: Task, options: PlanOptions = PlanOptions(), target
         if not cosim_report["passed"]:
             raise FiberpostError("co-simulation: " + "; ".join(cosim_report["failures"]) + "; nothing written")
         files["cosim"] = drives_files(cell, cosims)
-        cosim_record = _per_axis(cell, {axis: {key: r.report[key] for key in _COSIM_KEYS if key in r.report}
-                                        for axis, r in cosims.items()})
-    streamed = [d for d in cell.drives if can or cell.on_canopen(d.axis)]
-    if streamed:
+        cosim_record = drives_record(cell.drives, {axis: {key: r.report[key] for key in _COSIM_KEYS
+                                                          if key in r.report} for axis, r in cosims.items()})
+    if streamed_drives(cell, can):
         report(progress, 0.95, "CAN stream")
-        records = {}
-        for drive in streamed:
-            frames, records[drive.axis] = _stream(cell, traj, drive)
-            streams[records[drive.axis]["file"].split("/", 1)[1]] = frames
-        can_record = _per_axis(cell, records)
+        streams, can_record = drive_streams(cell, traj, [("the course", traj)], can)
         stream = streams.get("positioner.log")
     summary = {
         "cell": cell.name, "task": task.name, "frames": len(task), "placement": placement_record(task),
@@ -119,37 +116,6 @@ _COSIM_KEYS = ("following_error_deg", "following_error_mm", "tcp_deviation_mm", 
 """What summary.json's ``cosim`` gives of each axis's co-simulation report."""
 
 
-def _per_axis(cell: Cell, records: dict[str, dict]) -> dict:
-    """summary.json's record of the drives: the one record of a cell whose one drive is the positioner's E1,
-    ``{"axes": {axis: record}}`` otherwise."""
-    from .drives import positioner_only
-
-    return records["E1"] if positioner_only(cell.drives) else {"axes": records}
-
-
-def _stream(cell: Cell, traj, drive) -> tuple[list, dict]:
-    """One drive's CAN stream along the trajectory, checked, and summary.json's record of it (its file under
-    can/, frames, node, cycle, trigger waits, drift budget and quick stop slip). The drift budget refuses the
-    stream of an axis on its own drive (:meth:`Cell.on_canopen`) and only warns in the record of one the controller
-    drives."""
-    from .canbus.check import check_stream
-    from .canbus.drift import stream_records
-    from .canbus.stream import build_stream, settings_for, stream_courses, trigger_waits
-    from .drives import stream_file
-
-    settings = settings_for(cell, axis=drive.axis)
-    what = "the CAN stream" if len(cell.drives) == 1 else f"the CAN stream of {drive.axis}"
-    records = stream_records(cell, settings, [("the course", traj)], f"{what}, nothing written",
-                             refuse=cell.on_canopen(drive.axis))
-    frames, _ = build_stream(traj, settings)
-    problems = check_stream(frames, settings, traj)
-    if problems:
-        raise FiberpostError(f"{what} would break the cell's limits, nothing written: " + "; ".join(problems))
-    return frames, {"file": f"can/{stream_file(cell.drives, drive.axis)}", "frames": len(frames),
-                    "node_id": settings.node_id, "cycle_ms": round(settings.cycle * 1000, 6),
-                    "trigger_waits": trigger_waits(frames, stream_courses(traj, settings)), **records}
-
-
 def job_tree(job: Job) -> dict:
     """The folder a job writes: plan/, the program's folder, cosim/, can/ (positioner.log, or a stream per
     drive: E1.log, T1.log), replay.html and summary.json."""
@@ -158,10 +124,9 @@ def job_tree(job: Job) -> dict:
         tree["replay.html"] = job.replay
     streams = job.streams or ({} if job.stream is None else {"positioner.log": job.stream})
     if streams:
-        from .canbus.files import write_stream
+        from .canbus.files import stream_writers
 
-        tree["can"] = {name: (lambda frames: lambda path: write_stream(path, frames))(frames)
-                       for name, frames in streams.items()}
+        tree["can"] = stream_writers(streams)
     tree["summary.json"] = to_json(job.summary, "summary.json")
     return tree
 

@@ -67,6 +67,12 @@ def write_stream(path: str | Path, frames: list[Frame], start_time: float = STAR
             os.unlink(tmp)
 
 
+def stream_writers(streams: dict[str, list[Frame]]) -> dict:
+    """A can/ folder for :func:`fiberpost.output.write_folder`: file name -> the writer of its frames
+    (:func:`write_stream`)."""
+    return {name: (lambda frames: lambda path: write_stream(path, frames))(frames) for name, frames in streams.items()}
+
+
 def _date_asc(path: Path, start_time: float) -> None:
     """python-can dates an ASC file's ``date`` line now and its ``Begin Triggerblock`` line in local time:
     both become the stream's start, in UTC, so that they agree and the file is the same on every run."""

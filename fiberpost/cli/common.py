@@ -224,11 +224,26 @@ def _force(fn):
 
 
 def _can_option(fn):
-    """--can: the positioner's CAN stream for a cell whose controller drives it (`run`, `ply`)."""
+    """--can: the CAN streams of the axes the controller drives too (`run`, `ply`)."""
     return click.option("--can", "can", is_flag=True,
-                        help="Write the positioner's CAN stream although the controller drives it ([positioner] "
-                             "drive = \"controller\"); needs the cell's [drive]. A CANopen positioner always gets "
-                             "it.")(fn)
+                        help="Write the CAN stream of every axis with a drive table ([drive], [drive.T1]), also of "
+                             "those the controller drives ([positioner] drive, [track] drive = \"controller\"); "
+                             "an axis on its own CANopen drive always gets its stream.")(fn)
+
+
+def _said_streams(record: dict | None, out: Path) -> None:
+    """A line per CAN stream written (`run`, `ply`): its drive, node, frames and drift budget; its file when the
+    cell has a stream per drive. ``record``: summary.json's ``can``."""
+    if record is None:
+        return
+    for what, stream in record.get("axes", {"positioner": record}).items():
+        budget = stream.get("drift_budget")
+        click.echo(f"CAN stream for the {what} drive (node {stream['node_id']}): {stream['frames']} frames, "
+                   "checked" + ("" if budget is None else
+                                f"; drift budget {budget['total_mm']:.4f} mm of {budget['limit_mm']:g} mm "
+                                f"({budget['clock_ppm']:g} ppm, {budget['trigger_latency_ms']:g} ms trigger "
+                                f"latency{'' if budget['within'] else ', beyond it: see the warning'})")
+                   + ("" if "axes" not in record else f": {out / stream['file']}"))
 
 
 def _fmu_options(fn):

@@ -1,4 +1,4 @@
-"""``fiberpost ply``: every course of a ply planned and linked, one program and one stream for the ply."""
+"""``fiberpost ply``: every course of a ply planned and linked, one program for the ply and a CAN stream per drive."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ from pathlib import Path
 import click
 
 from .common import (_checked_steps, _Command, _OutPath, _budgeted, _can_option, _clearance, _force, _inputs,
-                     _placing, _replay_warnings, _said_cell, _scale_text, _speed_scale, _step_option, _track_step,
-                     _with_clearance)
+                     _placing, _replay_warnings, _said_cell, _said_streams, _scale_text, _speed_scale, _step_option,
+                     _track_step, _with_clearance)
 
 
 @click.command(cls=_Command)
@@ -41,10 +41,12 @@ def ply(cell: str, ply_path: str, out: Path, jobs: int | None, scheduler: str | 
 
     Writes OUT/courses/ (each course's trajectory.csv), OUT/links/ (the linking
     moves: retract, transfer, approach), OUT/krl/ or OUT/rapid/ (one program for
-    the ply: a main calling a part per course), OUT/can/ply.log (one CAN stream
-    for the ply, when the cell has a [drive]) and OUT/summary.json; all checked
-    before anything is written. The output is the same whatever --jobs or
-    --scheduler.
+    the ply: a main calling a part per course), OUT/can/ (a CAN stream for the
+    whole ply per drive streamed, as `run` writes a course's: every axis on its
+    own drive, with --can every axis with a drive table; OUT/can/ply.log for a
+    cell whose one drive is the positioner's E1, OUT/can/E1.log, OUT/can/T1.log
+    otherwise) and OUT/summary.json; all checked before anything is written.
+    The output is the same whatever --jobs or --scheduler.
     """
     _checked_steps(step, track_step)
     import dataclasses
@@ -55,15 +57,14 @@ def ply(cell: str, ply_path: str, out: Path, jobs: int | None, scheduler: str | 
     from ..planning.planner import PlanOptions
     from ..ply import plan_ply, ply_files, read_ply, write_ply
     from ..canbus.stream import check_program_drives
-    from ..ply.job import ply_drives, ply_stream_record
+    from ..ply.job import ply_streams
     from ..post import PostOptions, check_names, post_ply
     from ..resources import resolve_cell
 
     from ..output import refuse_output
 
     the_cell = _with_clearance(load_cell(resolve_cell(cell)), clearance)
-    ply_drives(the_cell, can)
-    if can and not the_cell.drive:
+    if can and not the_cell.drives:
         raise click.BadParameter(f"{the_cell.path} has no [drive] table for the stream's settings", param_hint="--can")
     if target is not None or "vendor" in the_cell.controller:
         check_program_drives(the_cell)
@@ -86,12 +87,10 @@ def ply(cell: str, ply_path: str, out: Path, jobs: int | None, scheduler: str | 
                                     tasks=[the_ply.courses[c.index] for c in result.courses])
         files[chosen] = programs
     stream_warnings: list[str] = []
-    stream, stream_record = None, {}
-    if can or the_cell.positioner_drive == "canopen":
-        stream, stream_record = ply_stream_record(the_cell, result, stream_warnings.append)
+    streams, can_record = ply_streams(the_cell, result, can, stream_warnings.append)
     summary = dict(result.summary, program=None if chosen is None else {"target": chosen, "files": sorted(files[chosen])},
-                   can=None if stream is None else {"file": "can/ply.log", "frames": len(stream), **stream_record})
-    written = write_ply(out, files, summary, stream, force, inputs)
+                   can=can_record)
+    written = write_ply(out, files, summary, streams, force, inputs)
     _replay_warnings(the_cell)
     s = summary
     click.echo(f"{'course':>6}  {'name':<20} {'time s':>8} {'knots':>5}  {'link in s':>9} {'bound s':>8} {'ratio':>6}")
@@ -106,6 +105,7 @@ def ply(cell: str, ply_path: str, out: Path, jobs: int | None, scheduler: str | 
     wall = result.timing_s
     click.echo(f"planned in {wall['total']:.1f} s wall: courses {wall['courses']:.1f} s, variants "
                f"{wall['variants']:.1f} s, links {wall['links']:.1f} s")
+    _said_streams(s["can"], out)
     for line in s["warnings"] + stream_warnings:
         click.echo(f"warning: {line}", err=True)
     _said_cell(the_cell)

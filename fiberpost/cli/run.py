@@ -8,7 +8,8 @@ import click
 
 from .common import (_checked_steps, _Command, _OutPath, _bar, _budgeted, _can_option, _clearance, _cosim_options,
                      _fmu_options, _force, _inputs, _load, _off_surface, _placing, _quiet, _replay_warnings,
-                     _said_cell, _scale_text, _speed_scale, _step_option, _track_step, _with_clearance)
+                     _said_cell, _said_streams, _scale_text, _speed_scale, _step_option, _track_step,
+                     _with_clearance)
 
 
 @click.command(cls=_Command)
@@ -85,15 +86,7 @@ def run(cell: str, task: str | None, out: Path, target: str | None, name: str | 
             click.echo(f"{what} co-simulation passed ({c['fmu']}): {following_text(c)}, TCP deviation max "
                        f"{c['tcp_deviation_mm']['max']:.4f} mm (limit {c['tcp_deviation_mm']['limit']:g}); "
                        f"{torque_text(c)}{messages_text(c, out / 'cosim' / 'report.json')}")
-    if s["can"] is not None:
-        for what, record in s["can"].get("axes", {"positioner": s["can"]}).items():
-            budget = record.get("drift_budget")
-            click.echo(f"CAN stream for the {what} drive (node {record['node_id']}): {record['frames']} frames, "
-                       "checked" + ("" if budget is None else
-                                    f"; drift budget {budget['total_mm']:.4f} mm of {budget['limit_mm']:g} mm "
-                                    f"({budget['clock_ppm']:g} ppm, {budget['trigger_latency_ms']:g} ms trigger "
-                                    f"latency{'' if budget['within'] else ', beyond it: see the warning'})")
-                       + ("" if "axes" not in s["can"] else f": {out / record['file']}"))
+    _said_streams(s["can"], out)
     if job.target is None:
         click.echo("no robot program: the cell has no [controller] vendor (give --target krl or rapid)")
     else:

@@ -14,7 +14,7 @@ from .job import PlyPlan
 
 def ply_files(cell: Cell, result: PlyPlan) -> dict[str, dict[str, str | bytes] | str]:
     """Folder -> {file: content} of the ply's trajectories: courses/ and links/, and its replay.html (the
-    program and the CAN stream come from :func:`fiberpost.post.post_ply` and :func:`ply_stream`)."""
+    program and the CAN streams come from :func:`fiberpost.post.post_ply` and :func:`ply_streams`)."""
     from ..replay import ply_replay
 
     width = len(str(len(result.courses)))
@@ -28,14 +28,17 @@ def ply_files(cell: Cell, result: PlyPlan) -> dict[str, dict[str, str | bytes] |
     return files
 
 
-def write_ply(out: Path, files: dict[str, dict[str, str | bytes]], summary: dict[str, Any], stream,
-              force: bool = False, inputs: tuple = ()) -> list[Path]:
+def write_ply(out: Path, files: dict[str, dict[str, str | bytes]], summary: dict[str, Any],
+              streams: dict[str, list] | list | None, force: bool = False, inputs: tuple = ()) -> list[Path]:
     """Write the ply's folder at ``out``, whole, in place of an earlier output there: its folders, its CAN
-    stream and summary.json (fiberpost.output)."""
+    streams under can/ (``streams``: file name -> frames, :func:`~fiberpost.ply.job.ply_streams`; one stream
+    alone, :func:`~fiberpost.ply.job.ply_stream`, is can/ply.log) and summary.json (fiberpost.output)."""
     tree: dict = dict(files)
-    if stream is not None:
-        from ..canbus.files import write_stream
+    if isinstance(streams, list):
+        streams = {"ply.log": streams}
+    if streams:
+        from ..canbus.files import stream_writers
 
-        tree["can"] = {"ply.log": lambda path: write_stream(path, stream)}
+        tree["can"] = stream_writers(streams)
     tree["summary.json"] = to_json(summary, "summary.json")
     return write_folder(out, tree, "ply", force, inputs)

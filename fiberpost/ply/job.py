@@ -11,7 +11,7 @@ import numpy as np
 
 from ..cell import Cell
 from ..collision import scene_for
-from ..errors import FiberpostError, PlanningError
+from ..errors import PlanningError
 from ..parallel import can_fan_out, fan_out
 from ..placement import placement_record
 from ..planning.planner import PlanOptions
@@ -277,44 +277,33 @@ def _plan_links(cell: Cell, courses: list[CourseResult], which: list[int], scene
     return found
 
 
-def ply_drives(cell: Cell, can: bool = False) -> None:
-    """A ply streams the positioner's E1 drive only (can/ply.log): FiberpostError, before anything is planned,
-    for a cell with a stream to write for another axis (on its own drive, or any drive with ``can``)."""
-    others = [d.axis for d in cell.drives if d.axis != "E1" and (can or cell.on_canopen(d.axis))]
-    if others:
-        raise FiberpostError(f"{cell.path}: a ply writes the CAN stream of the positioner's E1 drive only "
-                             f"(can/ply.log), not yet of {', '.join(others)} (drive tables "
-                             f"{', '.join(cell.drive_of(a).where for a in others)}); plan its courses one by one "
-                             "with `fiberpost run`, which writes a stream per drive")
+def ply_stream(cell: Cell, result: PlyPlan, warn=None, axis: str = "E1"):
+    """``axis``'s CAN stream (CiA 402 CSP) over the ply's whole timeline, checked (:func:`ply_streams`); None
+    without a drive table for it."""
+    if cell.drive_of(axis) is None:
+        return None
+    from ..canbus.record import drive_stream
+
+    return drive_stream(cell, result.timeline, axis, _named_courses(result), "the ply's CAN stream", warn)[0]
 
 
-def ply_stream(cell: Cell, result: PlyPlan, warn=None):
-    """The ply's CAN stream (CiA 402 CSP) over the whole timeline, checked; None without a [drive] table.
+def ply_streams(cell: Cell, result: PlyPlan, can: bool = False, warn=None) -> tuple[dict[str, list], dict | None]:
+    """The ply's CAN streams over its whole timeline, one per drive streamed as ``run`` streams a course's
+    (every axis on its own drive, with ``can`` every axis with a drive table), each checked against its own
+    drive: can/ file name -> frames (``ply.log`` for a cell whose one drive is the positioner's E1,
+    ``<axis>.log`` otherwise), and summary.json's ``can`` record (None when no drive is streamed).
 
-    The stream waits for the sync trigger before every course (the robot pulses sync at each course's first
+    Each stream waits for the sync trigger before every course (the robot pulses sync at each course's first
     timed block) and its timeline restarts there; the link after a course follows it without a wait (the
-    robot runs it on). So the drift budget is per course: refused when a course is beyond it and the stream
-    drives the positioner ([positioner] drive = "canopen"), else ``warn`` gets it.
+    robot runs it on). So the drift budget is per course: refused when a course is beyond it and the axis is
+    on its own drive, else ``warn`` gets it and the record says ``within: false``.
     """
-    return ply_stream_record(cell, result, warn)[0]
+    from ..canbus.record import drive_streams
+
+    return drive_streams(cell, result.timeline, _named_courses(result), can, "the ply's CAN stream", "ply.log",
+                         warn)
 
 
-def ply_stream_record(cell: Cell, result: PlyPlan, warn=None) -> tuple[list | None, dict]:
-    """The ply's stream (:func:`ply_stream`) and what summary.json's ``can`` says of it beyond its file: the
-    trigger waits (one per course), the drift budget and the quick stop slip."""
-    if not cell.drive:
-        return None, {}
-    from ..canbus.check import check_stream
-    from ..canbus.drift import stream_records
-    from ..canbus.stream import build_stream, settings_for, stream_courses, trigger_waits
+def _named_courses(result: PlyPlan) -> list[tuple[str, Trajectory]]:
+    return [(f"course {c.index + 1} ({c.name})", c.trajectory) for c in result.courses]
 
-    settings = settings_for(cell, axis="E1")
-    named = [(f"course {c.index + 1} ({c.name})", c.trajectory) for c in result.courses]
-    records = stream_records(cell, settings, named, "the ply's CAN stream, nothing written",
-                             refuse=cell.positioner_drive == "canopen", warn=warn)
-    stream, _ = build_stream(result.timeline, settings)
-    problems = check_stream(stream, settings, result.timeline)
-    if problems:
-        raise FiberpostError("the ply's CAN stream would break the cell's limits, nothing written: "
-                             + "; ".join(problems))
-    return stream, {"trigger_waits": trigger_waits(stream, stream_courses(result.timeline, settings)), **records}
