@@ -464,14 +464,13 @@ def test_runs_t1_stream_is_the_planned_trajectorys_t1(short_run, cells):
 
 
 def test_run_with_can_streams_every_drive_of_a_controller_driven_cell(cells, tmp_path, fmu_cache):
-    from fiberpost.drives import stream_file
-    from fiberpost.job import _stream
+    from fiberpost.canbus.record import drive_streams
 
     cell = load_cell(cells["drives"])
     traj = read_trajectory_csv(TRACK_TRAJ, cell.axes)
-    names = [stream_file(cell.drives, d.axis) for d in cell.drives]
-    assert names == ["E1.log", "T1.log"]
-    frames, record = _stream(cell, traj, cell.drive_of("E1"))
+    streams, summary = drive_streams(cell, traj, [("the course", traj)], can=True)
+    assert list(streams) == ["E1.log", "T1.log"] and list(summary["axes"]) == ["E1", "T1"]
+    record = summary["axes"]["E1"]
     # E1's drift budget is recorded (warned of when beyond, not refused, as the controller drives E1).
     budget = record["drift_budget"]
     assert record["file"] == "can/E1.log" and record["node_id"] == 1

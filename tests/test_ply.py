@@ -91,6 +91,9 @@ def test_ply_end_to_end(planned, three, kr210):
         assert check.returncode == 0, check.stderr
     can = fiberpost("can-check", str(out / "can" / "ply.log"), "--cell", "kr210-mandrel")
     assert can.returncode == 0, can.stderr
+    # The one drive, the positioner's E1: one stream, can/ply.log, and one record (no "axes").
+    assert sorted(p.name for p in (out / "can").iterdir()) == ["ply.log"]
+    assert summary["can"]["file"] == "can/ply.log" and summary["can"]["node_id"] == 1 and "axes" not in summary["can"]
 
 
 def test_ply_program_reads_back_as_the_timeline(planned, kr210):
