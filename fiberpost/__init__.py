@@ -88,6 +88,7 @@ _LAZY: dict[str, tuple[str, str]] = {
     "write_job": (".job", "write_job"),
     "ply_files": (".ply.files", "ply_files"),
     "ply_stream": (".ply.job", "ply_stream"),
+    "ply_streams": (".ply.job", "ply_streams"),
     "write_ply": (".ply.files", "write_ply"),
     # the other errors
     "TrajectoryError": (".trajectory", "TrajectoryError"),
@@ -177,7 +178,7 @@ if TYPE_CHECKING:  # for type checkers and editors; at run time the names load o
     from .planning.planner import Plan, PlanOptions, plan
     from .ply.examples import course_csv, mandrel_helix, turned_courses, write_ply_folder
     from .ply.files import ply_files, write_ply
-    from .ply.job import PlyPlan, plan_ply, ply_stream
+    from .ply.job import PlyPlan, plan_ply, ply_stream, ply_streams
     from .ply.read import Ply, read_ply
     from .post import post_ply, post_program
     from .post.base import PostError, PostOptions

@@ -14,10 +14,10 @@ from __future__ import annotations
 from .courses import CourseResult, plan_courses
 from .examples import course_csv, mandrel_helix, turned_courses, write_ply_folder
 from .files import ply_files, write_ply
-from .job import PlyPlan, Timeline, plan_ply, ply_stream
+from .job import PlyPlan, Timeline, plan_ply, ply_stream, ply_streams
 from .links import Link, plan_link
 from .read import Ply, read_ply
 
 __all__ = ["CourseResult", "Link", "Ply", "PlyPlan", "Timeline", "course_csv", "mandrel_helix", "plan_courses",
-           "plan_link", "plan_ply", "ply_files", "ply_stream", "read_ply", "turned_courses", "write_ply",
+           "plan_link", "plan_ply", "ply_files", "ply_stream", "ply_streams", "read_ply", "turned_courses", "write_ply",
            "write_ply_folder"]
