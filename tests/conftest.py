@@ -57,6 +57,34 @@ def irb_traj(irb2400: Cell) -> Trajectory:
     return read_trajectory_csv(SNAPSHOTS / "irb2400-mandrel-trajectory.csv", irb2400.axes)
 
 
+# Drive tables per axis (issue 26), as the tests give kr210-track-mandrel and planar-2r-track.
+
+E1_DRIVE = """[drive.E1]                 # the positioner's servo drive
+node_id = 1
+cycle_ms = 4.0
+encoder_counts = 1048576
+gear_ratio = 120.0
+motor_inertia_kgm2 = 0.002
+load_inertia_kgm2 = 25.0
+max_motor_torque_nm = 5.0
+max_tcp_deviation_mm = 0.5
+"""
+T1_DRIVE = """[drive.T1]                 # the track's: a rack and pinion, 20 mm of travel per motor revolution
+node_id = 2
+cycle_ms = 4.0
+encoder_counts = 1048576
+lead_mm = 20.0
+motor_inertia_kgm2 = 0.005
+load_mass_kg = 2000.0
+max_motor_torque_nm = 20.0
+max_tcp_deviation_mm = 0.5
+clock_ppm = 20.0
+trigger_latency_ms = 0.5
+"""
+LEAD_M, COUNTS = 0.020, 1048576
+T1_INCREMENT_M = LEAD_M / COUNTS          # 1.9e-8 m: one encoder increment of T1
+
+
 def bundled_paths_absolute(text: str) -> str:
     """A bundled cell file's text with its paths into the bundled cells' folders made absolute, for a copy
     written elsewhere (a cell may use another cell's folder: the track cell takes kr210-mandrel's URDF)."""

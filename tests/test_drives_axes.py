@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from cli_helper import fiberpost
-from conftest import bundled_paths_absolute
+from conftest import COUNTS, E1_DRIVE, LEAD_M, T1_DRIVE, T1_INCREMENT_M, bundled_paths_absolute
 from fiberpost.cellload import load_cell
 from fiberpost.errors import CellError, FiberpostError
 from fiberpost.resources import cells_dir
@@ -24,32 +24,6 @@ from fiberpost.trajectory import read_trajectory_csv
 
 SNAPSHOTS = Path(__file__).parent / "snapshots"
 TRACK_TRAJ = SNAPSHOTS / "kr210-track-mandrel-trajectory.csv"
-E1_DRIVE = """[drive.E1]                 # the positioner's servo drive
-node_id = 1
-cycle_ms = 4.0
-encoder_counts = 1048576
-gear_ratio = 120.0
-motor_inertia_kgm2 = 0.002
-load_inertia_kgm2 = 25.0
-max_motor_torque_nm = 5.0
-max_tcp_deviation_mm = 0.5
-"""
-T1_DRIVE = """[drive.T1]                 # the track's: a rack and pinion, 20 mm of travel per motor revolution
-node_id = 2
-cycle_ms = 4.0
-encoder_counts = 1048576
-lead_mm = 20.0
-motor_inertia_kgm2 = 0.005
-load_mass_kg = 2000.0
-max_motor_torque_nm = 20.0
-max_tcp_deviation_mm = 0.5
-clock_ppm = 20.0
-trigger_latency_ms = 0.5
-"""
-LEAD_M, COUNTS = 0.020, 1048576
-T1_INCREMENT_M = LEAD_M / COUNTS          # 1.9e-8 m: one encoder increment of T1
-
-
 def track_cell(folder: Path, name: str, drives: str | None = None, replace: dict[str, str] | None = None) -> Path:
     """kr210-track-mandrel with its drive tables replaced by ``drives`` (default [drive.E1] and [drive.T1]),
     ``replace`` applied, written into ``folder`` with absolute paths to the bundled URDF and task."""

@@ -14,40 +14,20 @@ import numpy as np
 import pytest
 
 from cli_helper import fiberpost
-from conftest import bundled_paths_absolute
+from conftest import E1_DRIVE, T1_DRIVE, T1_INCREMENT_M, bundled_paths_absolute
 from fiberpost.cellload import load_cell
 from fiberpost.resources import cells_dir
 
-DRIVES = """
-[drive.E1]                # the positioner's
-node_id = 1
-cycle_ms = 4.0
-encoder_counts = 1048576
-gear_ratio = 120.0
-motor_inertia_kgm2 = 0.002
-load_inertia_kgm2 = 25.0
-max_motor_torque_nm = 5.0
-max_tcp_deviation_mm = 0.5
-
-[drive.T1]                # the track's: 20 mm of travel per motor revolution
-node_id = 2
-cycle_ms = 4.0
-encoder_counts = 1048576
-lead_mm = 20.0
-motor_inertia_kgm2 = 0.005
-load_mass_kg = 500.0
-max_motor_torque_nm = 20.0
-max_tcp_deviation_mm = 0.5
-"""
-T1_INCREMENT_M = 0.020 / 1048576          # 1.9e-8 m: one encoder increment of T1
 T1_CANOPEN = {"step_mm = 10.0\n": 'step_mm = 10.0\ndrive = "canopen"\n'}
-T1_LATENCY = {"lead_mm = 20.0\n": "lead_mm = 20.0\ntrigger_latency_ms = 0.5\n"}
-"""T1's trigger latency cut to 0.5 ms: the ellipse's 0.61-0.69 mm drift budget at 2 ms becomes about 0.2 mm."""
+T1_LATENCY = {"trigger_latency_ms = 0.5\n": "trigger_latency_ms = 2.0\n"}
+"""T1's trigger latency at 2 ms (E1's default) instead of 0.5: the ellipse's drift budget over T1 goes from
+about 0.17 mm to 0.58-0.65 mm, beyond max_tcp_deviation_mm 0.5."""
 
 
 def drive_cell(folder: Path, name: str, replace: dict[str, str] | None = None) -> Path:
     """planar-2r-track with [drive.E1] and [drive.T1], ``replace`` applied, written into ``folder``."""
-    text = bundled_paths_absolute((cells_dir() / "planar-2r-track.toml").read_text()) + DRIVES
+    text = bundled_paths_absolute((cells_dir() / "planar-2r-track.toml").read_text())
+    text += "\n" + E1_DRIVE + "\n" + T1_DRIVE
     for old, new in (replace or {}).items():
         assert old in text, old
         text = text.replace(old, new)
@@ -97,11 +77,13 @@ def test_ply_with_can_writes_a_stream_per_drive_and_a_record_per_axis(ply):
         record = records[axis]
         assert record["file"] == f"can/{axis}.log" and record["node_id"] == node and record["cycle_ms"] == 4.0
         assert [w["course"] for w in record["trigger_waits"]] == [1, 2]          # a wait before each course
-        # The controller drives both axes: a budget beyond the limit (2 ms latency) is recorded, not refused.
-        assert record["drift_budget"]["within"] is False and record["drift_budget"]["limit_mm"] == 0.5
+        assert record["drift_budget"]["limit_mm"] == 0.5
         assert f"CAN stream for the {axis} drive (node {node})" in run.stdout
-    assert "[drive.T1] max_tcp_deviation_mm = 0.5 (not refused: the robot controller drives this cell's track" \
-        in run.stderr
+    # Each stream's own drift budget: T1's (20 ppm, 0.5 ms) within; E1's (100 ppm, 2 ms) beyond, recorded and
+    # warned of, not refused, as the controller drives E1.
+    assert records["T1"]["drift_budget"]["within"] is True and records["E1"]["drift_budget"]["within"] is False
+    assert "[drive.E1] max_tcp_deviation_mm = 0.5 (not refused: the robot controller drives this cell's " \
+        "positioner" in run.stderr and "[drive.T1]" not in run.stderr
 
 
 @pytest.mark.parametrize("axis", ["E1", "T1"])
@@ -149,12 +131,12 @@ def test_the_ply_t1_stream_is_the_timelines_t1_within_one_increment(ply):
     assert t[-1] > timeline.duration                              # through the second course and the settling
 
 
-@pytest.mark.parametrize("latency, written", [(True, True), (False, False)])
+@pytest.mark.parametrize("latency, written", [(False, True), (True, False)])
 def test_a_ply_streams_an_axis_on_its_own_drive_and_refuses_its_drift_beyond_the_budget(tmp_path, latency,
                                                                                       written):
-    # T1 on its own drive, E1 the controller's, no --can: T1's stream alone. Its drift budget over each course
-    # (0.61-0.69 mm at 2 ms latency, against 0.5) refuses it, naming T1, and nothing is written; at 0.5 ms
-    # latency it is within and written.
+    # T1 on its own drive, E1 the controller's, no --can: T1's stream alone, within its drift budget at 0.5 ms
+    # trigger latency; at 2 ms (0.58-0.65 mm over each course, against 0.5) it refuses the ply, naming T1, and
+    # nothing is written.
     cell = drive_cell(tmp_path, "t1", {**T1_CANOPEN, **(T1_LATENCY if latency else {})})
     out = tmp_path / "out"
     run = fiberpost("ply", str(cell), str(ellipses(tmp_path / "ellipses")), "-o", str(out), "--quiet",
