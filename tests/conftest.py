@@ -101,17 +101,20 @@ def cell_copy(tmp_path: Path):
     """
 
     def make(name: str, replace: dict[str, str] | None = None) -> Path:
-        src = cells_dir() / f"{name}.toml"
-        text = src.read_text()
-        text = bundled_paths_absolute(text)
-        for old, new in (replace or {}).items():
-            assert old in text, f"{old!r} not in {src}"
-            text = text.replace(old, new)
-        out = tmp_path / f"{name}-variant.toml"
-        out.write_text(text)
-        return out
+        text = bundled_paths_absolute((cells_dir() / f"{name}.toml").read_text())
+        return write_cell(tmp_path / f"{name}-variant.toml", text, replace)
 
     return make
+
+
+def write_cell(path: Path, text: str, replace: dict[str, str] | None = None) -> Path:
+    """Write a cell file's ``text`` at ``path`` with every ``replace`` {old: new} applied (each old must be in
+    it) and return the path."""
+    for old, new in (replace or {}).items():
+        assert old in text, f"{old!r} not in the cell file for {path.name}"
+        text = text.replace(old, new)
+    path.write_text(text)
+    return path
 
 
 @pytest.fixture(scope="session")

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from cli_helper import fiberpost
-from conftest import COUNTS, E1_DRIVE, LEAD_M, T1_DRIVE, T1_INCREMENT_M, bundled_paths_absolute
+from conftest import COUNTS, E1_DRIVE, LEAD_M, T1_DRIVE, T1_INCREMENT_M, bundled_paths_absolute, write_cell
 from fiberpost.cellload import load_cell
 from fiberpost.errors import CellError, FiberpostError
 from fiberpost.resources import cells_dir
@@ -31,12 +31,7 @@ def track_cell(folder: Path, name: str, drives: str | None = None, replace: dict
     text = bundled_paths_absolute(text)
     start, end = text.index("[drive."), text.index("[collision]")
     text = text[:start] + (E1_DRIVE + "\n" + T1_DRIVE if drives is None else drives) + "\n" + text[end:]
-    for old, new in (replace or {}).items():
-        assert old in text, old
-        text = text.replace(old, new)
-    path = folder / f"{name}.toml"
-    path.write_text(text)
-    return path
+    return write_cell(folder / f"{name}.toml", text, replace)
 
 
 NO_PROGRAM = {'vendor = "kuka"\n': ""}

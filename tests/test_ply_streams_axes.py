@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from cli_helper import fiberpost
-from conftest import E1_DRIVE, T1_DRIVE, T1_INCREMENT_M, bundled_paths_absolute
+from conftest import E1_DRIVE, T1_DRIVE, T1_INCREMENT_M, bundled_paths_absolute, write_cell
 from fiberpost.cellload import load_cell
 from fiberpost.resources import cells_dir
 
@@ -27,13 +27,7 @@ about 0.17 mm to 0.58-0.65 mm, beyond max_tcp_deviation_mm 0.5."""
 def drive_cell(folder: Path, name: str, replace: dict[str, str] | None = None) -> Path:
     """planar-2r-track with [drive.E1] and [drive.T1], ``replace`` applied, written into ``folder``."""
     text = bundled_paths_absolute((cells_dir() / "planar-2r-track.toml").read_text())
-    text += "\n" + E1_DRIVE + "\n" + T1_DRIVE
-    for old, new in (replace or {}).items():
-        assert old in text, old
-        text = text.replace(old, new)
-    path = folder / f"{name}.toml"
-    path.write_text(text)
-    return path
+    return write_cell(folder / f"{name}.toml", text + "\n" + E1_DRIVE + "\n" + T1_DRIVE, replace)
 
 
 def ellipses(folder: Path) -> Path:
