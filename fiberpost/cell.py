@@ -26,7 +26,7 @@ _TABLES: dict[str, set[str]] = {
     "tool": {"tcp", "task_alignment", "mass_kg", "cog", "inertia_kgm2"},
     "part": {"mount", "cam_frame", "shape", "radius", "length", "mesh", "mesh_units"},
     "planning": {"step_deg", "default_task", "singularity_margin_deg", "shoulder_margin_mm"},
-    "process": {"layup_speed_mm_s", "path_tolerance_mm", "orientation_tolerance_deg", "approach_mm"},
+    "process": {"layup_speed_mm_s", "path_tolerance_mm", "orientation_tolerance_deg", "approach_mm", "link_lift_mm"},
     "controller": {"vendor", "program", "signals", "unit", "track_unit", "tow_outputs", "inputs", "external_axes"},
     "head": {"tows", "tow_width_mm", "cut_to_nip_mm", "add_to_nip_mm", "cut_delay_ms", "add_delay_ms",
              "cut_speed_max_mm_s", "cut_window_mm", "min_tow_mm", "lead_out_mm"},
@@ -40,6 +40,8 @@ USABLE_LINEAR = {"range": (0.01, "mm"), "velocity": (0.01, 1e5, "mm/s"), "accele
 """The smallest and largest limits fiberpost plans with: a 1 degree move at the lowest takes 20 s; beyond the
 largest no axis moves, and the timing's numbers would lose their meaning (``USABLE_LINEAR``: the same for a
 linear axis, in mm)."""
+DEFAULT_CLEARANCE_MM = 10.0
+"""The collision clearance of a cell whose [collision] table gives no clearance_mm."""
 MAX_REDUNDANT = 3
 """The most redundant axes a cell may have (positioner axes and track together): the search's grid is their
 product (docs/planner.md)."""
@@ -242,6 +244,21 @@ class Cell:
     positioner_axes: tuple[PositionerAxis, ...] = ()   # E1 (, E2): every positioner axis, the first as above
     track: Track | None = None                    # T1: a linear track carrying the robot base ([track])
     axis_drives: tuple[Drive, ...] = ()           # the drives as parsed; ``drives`` gives them (E1's from ``drive``)
+    link_lift_given: float | None = None          # [process] link_lift_mm (m); None: the default (``link_lift``)
+
+    @property
+    def clearance(self) -> float:
+        """The collision clearance (m): [collision] clearance_mm, DEFAULT_CLEARANCE_MM when not given."""
+        return float(self.collision.get("clearance_mm", DEFAULT_CLEARANCE_MM)) / 1000.0
+
+    @property
+    def link_lift(self) -> float:
+        """How far (m) a link first lifts the head off the part along the tool axis, and sets it down on the
+        next course: [process] link_lift_mm, by default twice the collision clearance (the roller clear of the
+        part by the clearance with as much again to spare), never more than ``approach``; a link lifts
+        ``approach`` (and 3 and 6 times it) only where this lift collides."""
+        given = 2.0 * self.clearance if self.link_lift_given is None else self.link_lift_given
+        return min(given, self.approach)
 
     @property
     def axes(self) -> tuple[str, ...]:
@@ -517,6 +534,7 @@ def read_cell(path: str | Path, allow_to_fill: bool = False, collect: bool = Fal
          shoulder_margin=lambda: r.number(planning, "planning", "shoulder_margin_mm", 0.0, non_negative=True) / 1000.0,
          path_tolerance=lambda: r.number(process, "process", "path_tolerance_mm", 0.1, positive=True) / 1000.0,
          approach=lambda: r.number(process, "process", "approach_mm", 0.0, non_negative=True) / 1000.0,
+         link_lift_given=lambda: _parse_link_lift(r, process),
          orientation_tolerance=lambda: math.radians(
              r.number(process, "process", "orientation_tolerance_deg", 0.1, positive=True)),
          controller=lambda: _parse_controller(r, redundant),
@@ -785,6 +803,19 @@ def _inertia(r: _Reader, tool: dict[str, Any]) -> tuple[float, float, float]:
     if np.any(values < 0):
         raise r.fail("[tool] inertia_kgm2", f"must be three numbers >= 0 (kg m^2), got {values.tolist()}")
     return tuple(float(v) for v in values)
+
+
+def _parse_link_lift(r: _Reader, process: dict[str, Any]) -> float | None:
+    """[process] link_lift_mm (m), positive and at most approach_mm (the higher lift links fall back on); None
+    when not given."""
+    lift = r.number(process, "process", "link_lift_mm", None, positive=True)
+    if lift is None:
+        return None
+    approach = r.number(process, "process", "approach_mm", 0.0, non_negative=True)
+    if lift > approach:
+        raise r.fail("[process] link_lift_mm", f"{lift:g} is more than [process] approach_mm ({approach:g}): a "
+                     "link lifts approach_mm only where link_lift_mm collides, so it must not be less")
+    return lift / 1000.0
 
 
 def _parse_collision(r: _Reader) -> dict[str, Any]:

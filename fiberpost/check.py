@@ -382,9 +382,10 @@ LINK_DT = 0.001   # s between the samples a link's lifts and clearance are measu
 
 
 def lift_problems(cell: Cell, traj: Trajectory, tolerance: float = 0.0) -> list[str]:
-    """A linking move leaves the part and meets it along the tool axis: for the first and last ``approach_mm``
-    of the TCP's distance from the course ends (in the workpiece frame), the TCP within the path tolerance of
-    the line along the task frame's Z (the outward normal) at that end."""
+    """A linking move leaves the part and meets it along the tool axis: for the first and last
+    :attr:`~fiberpost.cell.Cell.link_lift` of the TCP's distance from the course ends (in the workpiece frame;
+    ``[process] link_lift_mm``, the least any link lifts), the TCP within the path tolerance of the line along
+    the task frame's Z (the outward normal) at that end."""
     out = []
     t = dense_times(traj, LINK_DT)
     frames = reached_frames(cell, traj.spline()(t))
@@ -392,9 +393,9 @@ def lift_problems(cell: Cell, traj: Trajectory, tolerance: float = 0.0) -> list[
     for name, end, order in (("leaves", frames[0], slice(None)), ("meets", frames[-1], slice(None, None, -1))):
         p = frames[order, :3, 3] - end[:3, 3]
         along = p @ end[:3, 2]
-        # Up to where the TCP first gets approach_mm away from the course end.
+        # Up to where the TCP first gets the link lift away from the course end.
         away = np.linalg.norm(p, axis=1)
-        stop = int(np.argmax(away >= cell.approach)) if np.any(away >= cell.approach) else len(p)
+        stop = int(np.argmax(away >= cell.link_lift)) if np.any(away >= cell.link_lift) else len(p)
         beside = np.linalg.norm(p[:stop] - along[:stop, None] * end[:3, 2], axis=1)
         if stop and (beside.max() > tol or along[:stop].min() < -tol):
             k = int(np.argmax(beside))
@@ -406,8 +407,8 @@ def lift_problems(cell: Cell, traj: Trajectory, tolerance: float = 0.0) -> list[
 def link_samples(traj: Trajectory, cell: Cell, scene) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Times, axis values and the lift mask of samples along a link no farther apart than the scene's edge
     step: no point of any body moves more than the step between consecutive samples (the bound of
-    :meth:`~fiberpost.collision.Scene.edge_samples`). The mask marks the samples within ``approach_mm`` of
-    either course end, where the roller may still touch the part."""
+    :meth:`~fiberpost.collision.Scene.edge_samples`). The mask marks the samples within the link lift
+    (:attr:`~fiberpost.cell.Cell.link_lift`) of either course end, where the roller may still touch the part."""
     t = dense_times(traj, LINK_DT)
     q = traj.spline()(t)
     moved = np.concatenate([[0.0], np.cumsum(np.abs(np.diff(q, axis=0)) @ scene.motion_radius)])
@@ -415,10 +416,13 @@ def link_samples(traj: Trajectory, cell: Cell, scene) -> tuple[np.ndarray, np.nd
     keep = np.unique(np.concatenate([np.searchsorted(moved, np.arange(0.0, moved[-1], step)), [len(t) - 1]]))
     keep = np.unique(np.concatenate([keep, np.maximum(keep - 1, 0)]))   # the sample before each step too
     t, q = t[keep], q[keep]
-    p = reached_points(cell, q)
-    in_lift = ((np.linalg.norm(p - p[0], axis=1) < cell.approach)
-               | (np.linalg.norm(p - p[-1], axis=1) < cell.approach))
-    return t, q, in_lift
+    return t, q, in_lift(cell, reached_points(cell, q))
+
+
+def in_lift(cell: Cell, p: np.ndarray) -> np.ndarray:
+    """Which TCP points p (N, 3; the first and last at the course ends) are within the link lift
+    (:attr:`~fiberpost.cell.Cell.link_lift`) of either end: where a link's roller may still touch the part."""
+    return (np.linalg.norm(p - p[0], axis=1) < cell.link_lift) | (np.linalg.norm(p - p[-1], axis=1) < cell.link_lift)
 
 
 def check_link(traj: Trajectory, cell: Cell, tolerance: float = 0.0, collision: bool = True) -> CheckResult:

@@ -33,7 +33,6 @@ from .kinematics.links import read_chain
 from .mesh import read_stl
 from .packages import resolve_uri
 
-DEFAULT_CLEARANCE_MM = 10.0
 EDGE_STEP_MIN = 0.002
 """m: the smallest interpolation step of :meth:`Scene.edge_samples` (used when the clearance is below it)."""
 
@@ -489,7 +488,7 @@ def scene_for(cell: Cell) -> Scene | None:
         return None
     carriers = {b.carrier if b.carrier != "flange" else cell.flange for b in robot}
     pairs, floor_bodies = _pairs(cell, robot, obstacles, carriers, table)
-    clearance = float(table.get("clearance_mm", DEFAULT_CLEARANCE_MM)) / 1000.0
+    clearance = cell.clearance
     return Scene(cell, tuple(robot), tuple(obstacles), clearance, pairs, _motion_radius(cell, robot, obstacles),
                  floor_z, floor_bodies)
 

@@ -7,9 +7,8 @@ from typing import Any
 
 import numpy as np
 
-from .cell import Cell
+from .cell import DEFAULT_CLEARANCE_MM, Cell
 from .jsonfile import to_json
-from .collision import DEFAULT_CLEARANCE_MM
 from .planning.graph import CAUSE_NAMES
 from .planning.planner import DPPlan, Plan, PlanOptions
 from .task import Task

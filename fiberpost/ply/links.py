@@ -53,7 +53,7 @@ from ..planning.timing import FIT_TARGET, MIN_SEGMENT_S, fit_knots, time_optimal
 from ..trajectory import Trajectory
 from ..units import to_user_array
 
-LIFTS = (1.0, 3.0, 6.0)  # lift heights tried, in multiples of approach_mm, in this order
+LIFTS = (1.0, 3.0, 6.0)  # lift heights tried after the link lift, in multiples of approach_mm, in this order
 LIFT_SHARE = 0.12        # of the straight way's time: each end's part bent to rise or descend along the tool axis
 LEG_KNOTS = 8            # knots along each straight leg of the transfer, its ends included
 _LIFT_KNOTS = (9, 17, 33)      # knots along each lift, both ends included: more until the spline keeps to the axis
@@ -118,8 +118,7 @@ def plan_link(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, scene: Scene |
 
     accept = None if scene is None else clear
     bound = link_bound(cell, q_end, q_start)
-    for factor in LIFTS if cell.approach > 0 else (0.0,):
-        lift = factor * cell.approach
+    for lift in lift_heights(cell):
         failures = []
         for way in _ways(cell, q_end, q_start, lift, accept, failures):
             try:
@@ -131,6 +130,18 @@ def plan_link(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, scene: Scene |
         problems.append(f"lifted {lift * 1000:.0f} mm: {failures[0]} ({len(failures)} ways tried)")
     raise PlanningError(f"link {label}: no clear linking move; " + "; ".join(problems)
                         + "; move the fixture or change the course order")
+
+
+def lift_heights(cell: Cell) -> tuple[float, ...]:
+    """The lift heights (m) a link tries, in order: the link lift (:attr:`~fiberpost.cell.Cell.link_lift`), then
+    LIFTS times approach_mm, each higher than the one before; none (0) for a planar arm without an approach."""
+    if cell.approach <= 0:
+        return (0.0,)
+    heights = [cell.link_lift]
+    for factor in LIFTS:
+        if factor * cell.approach > heights[-1]:
+            heights.append(factor * cell.approach)
+    return tuple(heights)
 
 
 def in_plane(cell: Cell) -> bool:
@@ -565,12 +576,11 @@ def _values(cell: Cell, q: np.ndarray) -> str:
 
 
 def _in_lift(cell: Cell, q: np.ndarray) -> np.ndarray:
-    """Samples whose TCP is within approach_mm of either end (the first and last of q), where the roller may
-    still touch the part."""
-    from ..check import reached_points
+    """Samples whose TCP is within the link lift of either end (the first and last of q), where the roller may
+    still touch the part (:func:`~fiberpost.check.in_lift`)."""
+    from ..check import in_lift, reached_points
 
-    p = reached_points(cell, q)
-    return (np.linalg.norm(p - p[0], axis=-1) < cell.approach) | (np.linalg.norm(p - p[-1], axis=-1) < cell.approach)
+    return in_lift(cell, reached_points(cell, q))
 
 
 def _collides(q: np.ndarray, in_lift: np.ndarray, scene: Scene, contact: Scene, where) -> tuple[float, str]:
