@@ -416,13 +416,16 @@ def link_samples(traj: Trajectory, cell: Cell, scene) -> tuple[np.ndarray, np.nd
     keep = np.unique(np.concatenate([np.searchsorted(moved, np.arange(0.0, moved[-1], step)), [len(t) - 1]]))
     keep = np.unique(np.concatenate([keep, np.maximum(keep - 1, 0)]))   # the sample before each step too
     t, q = t[keep], q[keep]
-    return t, q, in_lift(cell, reached_points(cell, q))
+    p = reached_points(cell, q)
+    return t, q, in_lift(cell, p, p[[0, -1]])
 
 
-def in_lift(cell: Cell, p: np.ndarray) -> np.ndarray:
-    """Which TCP points p (N, 3; the first and last at the course ends) are within the link lift
-    (:attr:`~fiberpost.cell.Cell.link_lift`) of either end: where a link's roller may still touch the part."""
-    return (np.linalg.norm(p - p[0], axis=1) < cell.link_lift) | (np.linalg.norm(p - p[-1], axis=1) < cell.link_lift)
+def in_lift(cell: Cell, p: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """Which TCP points p (N, 3, workpiece frame) are within the link lift
+    (:attr:`~fiberpost.cell.Cell.link_lift`) of either of a link's ends (2, 3): where its roller may still touch
+    the part."""
+    return ((np.linalg.norm(p - ends[0], axis=1) < cell.link_lift)
+            | (np.linalg.norm(p - ends[1], axis=1) < cell.link_lift))
 
 
 def check_link(traj: Trajectory, cell: Cell, tolerance: float = 0.0, collision: bool = True) -> CheckResult:

@@ -805,7 +805,7 @@ TOLERANT: dict[str, tuple[str, ...]] = {
 def test_a_links_samples_keep_to_the_edge_bound(kr210, link):
     """check --link's samples (fiberpost.check.link_samples): the first and the last included, no body point
     moving more than the edge step between consecutive ones (the bound sum_j R_j |dq_j|), and the lift mask
-    exactly the samples within approach_mm of either end."""
+    exactly the samples within the link lift ([process] link_lift_mm, here its default 20 mm) of either end."""
     from fiberpost.check import link_samples, reached_points
     from fiberpost.collision import scene_for
 
@@ -816,8 +816,8 @@ def test_a_links_samples_keep_to_the_edge_bound(kr210, link):
     moved = np.abs(np.diff(q, axis=0)) @ scene.motion_radius
     assert moved.max() <= scene.edge_step + 1e-12
     p = reached_points(kr210, q)
-    near = (np.linalg.norm(p - reached_points(kr210, link.q[:1])[0], axis=-1) < kr210.approach) | (
-        np.linalg.norm(p - reached_points(kr210, link.q[-1:])[0], axis=-1) < kr210.approach)
+    near = (np.linalg.norm(p - reached_points(kr210, link.q[:1])[0], axis=-1) < kr210.link_lift) | (
+        np.linalg.norm(p - reached_points(kr210, link.q[-1:])[0], axis=-1) < kr210.link_lift)
     assert np.array_equal(in_lift, near) and in_lift[0] and in_lift[-1] and not in_lift.all()
 
 
@@ -845,6 +845,6 @@ def test_a_links_samples_around_jumps_at_its_ends(kr210, link):
     assert np.all((np.diff(dense) == 1) | (apart <= scene.edge_step + 1e-12))
     assert apart[0] == pytest.approx(2.3 * scene.edge_step)              # the first jump is kept as it is
     p = reached_points(kr210, q)
-    near = (np.linalg.norm(p - reached_points(kr210, a[None])[0], axis=-1) < kr210.approach) | (
-        np.linalg.norm(p - reached_points(kr210, b[None])[0], axis=-1) < kr210.approach)
+    near = (np.linalg.norm(p - reached_points(kr210, a[None])[0], axis=-1) < kr210.link_lift) | (
+        np.linalg.norm(p - reached_points(kr210, b[None])[0], axis=-1) < kr210.link_lift)
     assert np.array_equal(in_lift, near) and 0 < near.sum() < len(near) // 2

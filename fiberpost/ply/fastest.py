@@ -18,7 +18,11 @@ q(tau) = sum_k c_k B_k(tau M), tau = t / T, whose control points c_k
   axis of its course end (the task frame's Z in the workpiece frame),
   never below the course, and ``lift`` out along it at the share's end:
   linearised about the current spline with the TCP's Jacobian, the misses
-  paid for at MU per metre.
+  paid for at MU per metre;
+- with collision geometry, the clearance on samples of the spline, the
+  roller's contact with the part allowed only where the TCP is within the
+  link lift of either end (``[process] link_lift_mm``, as ``check --link``
+  allows it): linearised with the nearest pair's distance gradient.
 
 Each step solves the linear programme min T (HiGHS, through SciPy) within a
 trust region about the current control points, which grows when a step pays
@@ -38,7 +42,7 @@ import scipy.sparse as sp
 from scipy.optimize import linprog
 
 from ..cell import Cell
-from ..check import reached_frames, reached_points
+from ..check import in_lift, reached_frames, reached_points
 from ..planning.timing import FIT_TARGET, MIN_SEGMENT_S
 from ..trajectory import Trajectory
 
@@ -107,7 +111,7 @@ class _Programme:
         self.gap, self.clearance = gap, clearance
         tau = np.linspace(0.0, 1.0, CLEAR_SAMPLES * segments + 1)[1:-1]
         self.clear_rows = design(tau, segments)
-        self.clear_lift = ((tau < share) | (tau > 1.0 - share)) & (lift > 0)
+        self.ends = reached_points(cell, np.stack([q_end, q_start]))
         self.cell, self.lift, self.m = cell, lift, segments
         self.n = n = len(q_end)
         self.p = segments + 3
@@ -159,21 +163,31 @@ class _Programme:
             worst = max(worst, float(np.linalg.norm(rel - along[:, None] * normal, axis=1).max()),
                         float(-along.min()), self.lift - float(along[-1]))
         if self.gap is not None:
-            worst = max(worst, self.clearance - float(self.gap(self.clear_rows @ c, self.clear_lift).min()))
+            q = self.clear_rows @ c
+            worst = max(worst, self.clearance - float(self.gap(q, self.in_lift(q)).min()))
         return worst
+
+    def in_lift(self, q: np.ndarray) -> np.ndarray:
+        """Which clearance samples (axis values, N x axes) have the TCP within the link lift of either end, where
+        the roller may touch the part (as check --link allows it: :func:`~fiberpost.check.in_lift`); none
+        without lifts."""
+        if self.lift <= 0:
+            return np.zeros(len(q), dtype=bool)
+        return in_lift(self.cell, reached_points(self.cell, q), self.ends)
 
     def _clear_rows(self, c: np.ndarray) -> tuple[sp.csr_matrix, np.ndarray]:
         """The linearised clearance of the samples that come within twice the clearance of a body:
         d + grad d . (q_new - q) >= clearance + CLEAR_MARGIN, as rows -grad d . q_new <= d - grad d . q - target."""
         n = self.n
         q = self.clear_rows @ c
-        d = self.gap(q, self.clear_lift)
+        contact = self.in_lift(q)
+        d = self.gap(q, contact)
         near = np.flatnonzero(d < 2 * self.clearance + CLEAR_MARGIN)
         if not near.size:
             return sp.csr_matrix((0, self.nc)), np.zeros(0)
         q_near = q[near]
         shifted = (q_near[:, None, :] + _GAP_STEP * np.eye(n)).reshape(-1, n)
-        grad = (self.gap(shifted, np.repeat(self.clear_lift[near], n)).reshape(len(near), n)
+        grad = (self.gap(shifted, np.repeat(contact[near], n)).reshape(len(near), n)
                 - d[near, None]) / _GAP_STEP
         rows = self.clear_rows[near]
         block = sp.hstack([sp.diags(-grad[:, j]) @ rows for j in range(n)]).tocsr()
@@ -249,22 +263,55 @@ class _Programme:
         return found.x[:nc].reshape(n, p).T, float(found.x[nc])
 
 
+def _refit(first: Trajectory, segments: int, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """The control points (segments + 3, axes) of the uniform spline nearest ``first`` (least squares on 4
+    samples per segment), at rest at both ends in its end values exactly and every control point inside the
+    joint ranges [lo, hi] (per axis): so the linear programmes' trust regions, however small, hold an answer.
+
+    At rest at q(0) = q0: c_0 = c_2 and (c_0 + 4 c_1 + c_2) / 6 = q0, so c_0 = c_2 = 3 q0 - 2 c_1, inside the
+    range where c_1 is inside [(3 q0 - hi) / 2, (3 q0 - lo) / 2]; the same at the far end. The free control
+    points (c_1, the inner ones, c_{P-2}) then have bounds only: bounded least squares (SciPy's lsq_linear)."""
+    from scipy.optimize import lsq_linear
+
+    p = segments + 3
+    tau = np.linspace(0.0, 1.0, 4 * segments + 1)
+    fit = design(tau, segments).toarray()
+    target = first.spline()(tau * first.duration)
+    free = np.r_[1, 3:p - 3, p - 2]
+    # c = ends_map @ x + ends_offset (x the free control points), per axis.
+    ends_map = np.zeros((p, len(free)))
+    ends_map[free, np.arange(len(free))] = 1.0
+    ends_map[[0, 2], 0] = -2.0
+    ends_map[[p - 3, p - 1], -1] = -2.0
+    out = np.empty((p, first.q.shape[1]))
+    for j, (q0, q1) in enumerate(first.q[[0, -1]].T):
+        offset = np.zeros(p)
+        offset[[0, 2]], offset[[p - 3, p - 1]] = 3.0 * q0, 3.0 * q1
+        lower = np.full(len(free), lo[j])
+        upper = np.full(len(free), hi[j])
+        for k, q in ((0, q0), (-1, q1)):
+            lower[k] = max(lo[j], (3.0 * q - hi[j]) / 2.0)
+            upper[k] = min(hi[j], (3.0 * q - lo[j]) / 2.0)
+        x = lsq_linear(fit @ ends_map, target[:, j] - fit @ offset, bounds=(lower, upper), method="bvls").x
+        out[:, j] = ends_map @ x + offset
+    return out
+
+
 def fastest(cell: Cell, first: Trajectory, lift: float, share: float, gap: Gap | None = None,
             clearance: float = 0.0) -> Trajectory | None:
     """The fastest link near ``first`` (a link found otherwise: at rest at both ends), on uniform knots: on
     the tool axes for ``share`` of its time at each end, ``lift`` out along them at the share's end; with
     ``gap`` (the smallest distance between the bodies at axis values (N, axes), the roller's contact with
-    the part allowed where the mask (N,) is true: the lifts) every sample ``clearance`` apart. None when none
-    is found that keeps to the tool axes (the caller compares its time). The answer keeps the limits, the tool axes within _MISS and the clearance at its
-    samples; the caller checks it as it checks any link."""
+    the part allowed where the mask (N,) is true: within the link lift of either end) every sample
+    ``clearance`` apart. None when none is found that keeps to the tool axes (the caller compares its time).
+    The answer keeps the limits, the tool axes within _MISS and the clearance at its samples; the caller
+    checks it as it checks any link."""
     q_end, q_start = first.q[0], first.q[-1]
     # No knot segment under MIN_SEGMENT_S at the time the first link takes (a faster one gets fewer).
     segments = int(max(8, min(SEGMENTS, first.duration / (MIN_SEGMENT_S * 1.6))))
     lp = _Programme(cell, q_end, q_start, lift, share, segments, gap, clearance)
-    tau = np.linspace(0.0, 1.0, 4 * segments + 1)
-    fit = sp.vstack([design(tau, segments), 1e3 * design(np.array([0.0, 1.0]), segments, 1)]).toarray()
-    c = np.linalg.lstsq(fit, np.vstack([first.spline()(tau * first.duration), np.zeros((2, len(q_end)))]),
-                        rcond=None)[0]
+    lim = cell.limit_arrays()
+    c = _refit(first, segments, lim["min"], lim["max"])
     move = np.abs(q_start - q_end)
     radius = np.maximum(_RADIUS * move, _RADIUS_MIN)
     t_k = lp.duration(c)

@@ -118,6 +118,7 @@ def plan_link(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, scene: Scene |
 
     accept = None if scene is None else clear
     bound = link_bound(cell, q_end, q_start)
+    found = None
     for lift in lift_heights(cell):
         failures = []
         for way in _ways(cell, q_end, q_start, lift, accept, failures):
@@ -126,10 +127,19 @@ def plan_link(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, scene: Scene |
             except _Collides as exc:
                 failures.append(str(exc))
                 continue
-            return Link(traj, best, pair, lift, bound, chord, shaped)
-        problems.append(f"lifted {lift * 1000:.0f} mm: {failures[0]} ({len(failures)} ways tried)")
-    raise PlanningError(f"link {label}: no clear linking move; " + "; ".join(problems)
-                        + "; move the fixture or change the course order")
+            if found is None or traj.duration < found.duration:
+                found = Link(traj, best, pair, lift, bound, chord, shaped)
+            break
+        else:
+            problems.append(f"lifted {lift * 1000:.0f} mm: {failures[0]} ({len(failures)} ways tried)")
+        # A clear link within SHAPE_ABOVE times its bound stands; a slower one (a detour at a low lift, where a
+        # higher one may pass straight) is tried at the next lift too, and the faster kept.
+        if found is not None and found.duration <= SHAPE_ABOVE * bound:
+            break
+    if found is None:
+        raise PlanningError(f"link {label}: no clear linking move; " + "; ".join(problems)
+                            + "; move the fixture or change the course order")
+    return found
 
 
 def lift_heights(cell: Cell) -> tuple[float, ...]:
@@ -580,7 +590,8 @@ def _in_lift(cell: Cell, q: np.ndarray) -> np.ndarray:
     still touch the part (:func:`~fiberpost.check.in_lift`)."""
     from ..check import in_lift, reached_points
 
-    return in_lift(cell, reached_points(cell, q))
+    p = reached_points(cell, q)
+    return in_lift(cell, p, p[[0, -1]])
 
 
 def _collides(q: np.ndarray, in_lift: np.ndarray, scene: Scene, contact: Scene, where) -> tuple[float, str]:
