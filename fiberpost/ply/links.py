@@ -54,7 +54,7 @@ from ..trajectory import Trajectory
 from ..units import to_user_array
 
 LIFTS = (1.0, 3.0, 6.0)  # lift heights tried after the link lift, in multiples of approach_mm, in this order
-LIFT_SHARE = 0.12        # of the straight way's time: each end's part bent to rise or descend along the tool axis
+LIFT_SHARE = 0.08        # of the straight way's time: each end's part bent to rise or descend along the tool axis
 LEG_KNOTS = 8            # knots along each straight leg of the transfer, its ends included
 _LIFT_KNOTS = (9, 17, 33)      # knots along each lift, both ends included: more until the spline keeps to the axis
 _PROJECT_ROUNDS = 30
