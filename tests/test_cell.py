@@ -54,6 +54,9 @@ def test_planar_cell_numbers(planar):
         ({"offsets = [0, -90, 0, 0, 0, 0]": "offsets = [0, 0, 0, 0, 0, 0]"}, r"disagrees with the URDF"),
         ({"step_deg = 1.0": "step_deg = nan"}, r"\[planning\] step_deg: must be finite"),
         ({"a = 250.0": 'a = "250"'}, r"\[positioner\] a: must be a number"),
+        ({"approach_mm = 100.0": "approach_mm = 100.0\nlink_lift_mm = 0"}, r"\[process\] link_lift_mm: must be positive"),
+        ({"approach_mm = 100.0": "approach_mm = 100.0\nlink_lift_mm = 150"},
+         r"\[process\] link_lift_mm: 150 is more than \[process\] approach_mm \(100\)"),
     ],
 )
 def test_bad_cell_files_name_the_key_and_the_problem(cell_copy, replace, expected):
@@ -61,6 +64,14 @@ def test_bad_cell_files_name_the_key_and_the_problem(cell_copy, replace, expecte
     with pytest.raises(CellError, match=expected) as info:
         load_cell(path)
     assert str(path) in str(info.value)
+
+
+def test_the_link_lift_is_twice_the_clearance_unless_given_and_never_above_the_approach(kr210, cell_copy):
+    assert kr210.clearance == pytest.approx(0.010) and kr210.link_lift == pytest.approx(0.020)
+    given = load_cell(cell_copy("kr210-mandrel", {"approach_mm = 100.0": "approach_mm = 100.0\nlink_lift_mm = 35"}))
+    assert given.link_lift == pytest.approx(0.035)
+    wide = load_cell(cell_copy("kr210-mandrel", {"clearance_mm = 10.0": "clearance_mm = 60.0"}))
+    assert wide.link_lift == pytest.approx(0.100)                   # 2 x 60 mm, held at approach_mm
 
 
 def test_missing_urdf_is_named(cell_copy):

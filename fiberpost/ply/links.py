@@ -12,7 +12,7 @@ TCP stays within the path tolerance of the tool axis); the transfer goes
 through corner points, straight in joint space between them, and the spline
 rounds the corners. The timed motion is checked for collisions on samples no
 farther apart than the edge bound of :meth:`~fiberpost.collision.Scene.edge_samples`
-(the roller may touch the part only within the lifts) and against every
+(the roller may touch the part only within the link lift of either end) and against every
 joint limit before it is returned.
 
 Where the first way collides, others are tried in order: the lifted points
@@ -21,8 +21,14 @@ tool tilted by up to 30 degrees where none is); a transfer straight in joint
 space, or the positioner first (the part turns under the lifted head), or
 the robot first; through the midpoint with the wrist straightened and the arm
 raised (6-axis robots), through midpoints moved by random offsets of growing
-spread (fixed seed: the same input gives the same link); at the cell's
-``approach_mm``, then 3 and 6 times as high. The first clear way is taken.
+spread (fixed seed: the same input gives the same link). All of it first at
+the cell's link lift (:attr:`~fiberpost.cell.Cell.link_lift`, ``[process]
+link_lift_mm``: by default twice the collision clearance, the roller clear of
+the part with as much again to spare), then at ``approach_mm``, then 3 and 6
+times as high (:func:`lift_heights`). The first clear way is taken; a link
+that takes more than SHAPE_ABOVE times its bound at the link lift (a detour
+where a higher lift may pass straight) is planned at ``approach_mm`` too, and
+the faster kept.
 
 A link that takes more than SHAPE_ABOVE times its bound so is shaped anew
 (:func:`fiberpost.ply.fastest.fastest`: the clamped spline on uniform knots
@@ -33,7 +39,8 @@ the robot's, every positioner axis and a track's.
 
 A link's lower bound is the slowest axis's rest-to-rest time over the
 axis displacement from the one course's end to the next one's start
-(:func:`link_bound`; the lifts are not counted).
+(:func:`link_bound`; the lifts are not counted: between close course ends
+they make most of a link, hence the low link lift).
 """
 
 from __future__ import annotations
@@ -72,7 +79,8 @@ SHAPE_LIFT_SHARE = 0.25  # of the shaped link's time: each end's part along the 
 @dataclass(frozen=True, eq=False)
 class Link:
     """The move from the end of one course to the start of the next, the smallest clearance on it (m; None
-    without collision geometry) and its pair, the lift height (m), the link's lower bound (s), how far a
+    without collision geometry) and its pair, the lift height (m: the cell's link lift, or approach_mm or more
+    where that collides or is slow), the link's lower bound (s), how far a
     straight joint move between its knots strays from it at most (m, :func:`chord_deviation`) and whether it
     was shaped anew (:func:`~fiberpost.ply.fastest.fastest`)."""
 
@@ -132,9 +140,10 @@ def plan_link(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, scene: Scene |
             break
         else:
             problems.append(f"lifted {lift * 1000:.0f} mm: {failures[0]} ({len(failures)} ways tried)")
-        # A clear link within SHAPE_ABOVE times its bound stands; a slower one (a detour at a low lift, where a
-        # higher one may pass straight) is tried at the next lift too, and the faster kept.
-        if found is not None and found.duration <= SHAPE_ABOVE * bound:
+        # A clear link within SHAPE_ABOVE times its bound stands, as does any at approach_mm or higher; one
+        # slower at the link lift (a detour, where approach_mm may pass straight) is tried at approach_mm too,
+        # and the faster kept.
+        if found is not None and (found.duration <= SHAPE_ABOVE * bound or lift >= cell.approach):
             break
     if found is None:
         raise PlanningError(f"link {label}: no clear linking move; " + "; ".join(problems)
