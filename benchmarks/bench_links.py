@@ -17,8 +17,8 @@ collision-aware). Printed per ply: the links' time against their bound
 (the slowest axis from rest to rest over the link's displacement at its
 velocity and acceleration limits: summary.json's ``bound_s``): ratio mean,
 median, worst, how many above 1.3, how many were shaped anew
-(fiberpost.ply.fastest) and lifted above the cell's link lift (a detour
-round a collision: approach_mm or more); every link through ``fiberpost check --link``'s check; the
+(fiberpost.ply.fastest) and lifted above the cell's link lift (approach_mm
+or more: where the link lift collides, or is slow and approach_mm faster); every link through ``fiberpost check --link``'s check; the
 links' planning wall.
 """
 
@@ -74,9 +74,9 @@ def main(names: list[str], jobs: int, courses: int) -> None:
               f"median {np.median(ratio):.3f}, worst {ratio[worst]:.3f} (link {worst + 1}-{worst + 2}); "
               f"{len(over)} above {RATIO}; linking {result.summary['linking_time_s']:.1f} s against its bound "
               f"{result.summary['linking_bound_s']:.1f} s", flush=True)
+        higher = sum(link["lift_mm"] > cell.link_lift * 1000 + 1e-6 for link in links)
         print(f"  shaped anew {sum(link['shaped'] for link in links)}, lifted above the link lift "
-              f"({cell.link_lift * 1000:g} mm) {sum(link['lift_mm'] > cell.link_lift * 1000 + 1e-6 for link in links)}; "
-              f"check --link: {passed} of "
+              f"({cell.link_lift * 1000:g} mm) {higher}; check --link: {passed} of "
               f"{len(links)} pass; planning wall {wall:.1f} s (links {result.timing_s['links']:.1f} s)", flush=True)
         if over:
             print("  above: " + ", ".join(over))

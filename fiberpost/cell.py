@@ -256,7 +256,8 @@ class Cell:
         """How far (m) a link first lifts the head off the part along the tool axis, and sets it down on the
         next course: [process] link_lift_mm, by default twice the collision clearance (the roller clear of the
         part by the clearance with as much again to spare), never more than ``approach``; a link lifts
-        ``approach`` (and 3 and 6 times it) only where this lift collides."""
+        ``approach`` (and 3 and 6 times it) only where this lift collides or is slow
+        (:func:`~fiberpost.ply.links.plan_link`)."""
         given = 2.0 * self.clearance if self.link_lift_given is None else self.link_lift_given
         return min(given, self.approach)
 
@@ -814,7 +815,7 @@ def _parse_link_lift(r: _Reader, process: dict[str, Any]) -> float | None:
     approach = r.number(process, "process", "approach_mm", 0.0, non_negative=True)
     if lift > approach:
         raise r.fail("[process] link_lift_mm", f"{lift:g} is more than [process] approach_mm ({approach:g}): a "
-                     "link lifts approach_mm only where link_lift_mm collides, so it must not be less")
+                     "link tries link_lift_mm first and approach_mm next, so it must not be more")
     return lift / 1000.0
 
 

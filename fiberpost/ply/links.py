@@ -12,8 +12,8 @@ TCP stays within the path tolerance of the tool axis); the transfer goes
 through corner points, straight in joint space between them, and the spline
 rounds the corners. The timed motion is checked for collisions on samples no
 farther apart than the edge bound of :meth:`~fiberpost.collision.Scene.edge_samples`
-(the roller may touch the part only within the link lift of either end) and against every
-joint limit before it is returned.
+(the roller may touch the part only within the link lift of either end) and
+against every joint limit before it is returned.
 
 Where the first way collides, others are tried in order: the lifted points
 at the positioner angle nearest the course's whose pose is clear (and the
