@@ -12,8 +12,8 @@ TCP stays within the path tolerance of the tool axis); the transfer goes
 through corner points, straight in joint space between them, and the spline
 rounds the corners. The timed motion is checked for collisions on samples no
 farther apart than the edge bound of :meth:`~fiberpost.collision.Scene.edge_samples`
-(the roller may touch the part only within the lifts) and against every
-joint limit before it is returned.
+(the roller may touch the part only within the link lift of either end) and
+against every joint limit before it is returned.
 
 Where the first way collides, others are tried in order: the lifted points
 at the positioner angle nearest the course's whose pose is clear (and the
@@ -21,8 +21,14 @@ tool tilted by up to 30 degrees where none is); a transfer straight in joint
 space, or the positioner first (the part turns under the lifted head), or
 the robot first; through the midpoint with the wrist straightened and the arm
 raised (6-axis robots), through midpoints moved by random offsets of growing
-spread (fixed seed: the same input gives the same link); at the cell's
-``approach_mm``, then 3 and 6 times as high. The first clear way is taken.
+spread (fixed seed: the same input gives the same link). All of it first at
+the cell's link lift (:attr:`~fiberpost.cell.Cell.link_lift`, ``[process]
+link_lift_mm``: by default twice the collision clearance, the roller clear of
+the part with as much again to spare), then at ``approach_mm``, then 3 and 6
+times as high (:func:`lift_heights`). The first clear way is taken; a link
+that takes more than SHAPE_ABOVE times its bound at the link lift (a detour
+where a higher lift may pass straight) is planned at ``approach_mm`` too, and
+the faster kept.
 
 A link that takes more than SHAPE_ABOVE times its bound so is shaped anew
 (:func:`fiberpost.ply.fastest.fastest`: the clamped spline on uniform knots
@@ -33,7 +39,8 @@ the robot's, every positioner axis and a track's.
 
 A link's lower bound is the slowest axis's rest-to-rest time over the
 axis displacement from the one course's end to the next one's start
-(:func:`link_bound`; the lifts are not counted).
+(:func:`link_bound`; the lifts are not counted: between close course ends
+they make most of a link, hence the low link lift).
 """
 
 from __future__ import annotations
@@ -52,8 +59,8 @@ from ..planning.timing import FIT_TARGET, MIN_SEGMENT_S, fit_knots, time_optimal
 from ..trajectory import Trajectory
 from ..units import to_user_array
 
-LIFTS = (1.0, 3.0, 6.0)  # lift heights tried, in multiples of approach_mm, in this order
-LIFT_SHARE = 0.12        # of the straight way's time: each end's part bent to rise or descend along the tool axis
+LIFTS = (1.0, 3.0, 6.0)  # lift heights tried after the link lift, in multiples of approach_mm, in this order
+LIFT_SHARE = 0.08        # of the straight way's time: each end's part bent to rise or descend along the tool axis
 LEG_KNOTS = 8            # knots along each straight leg of the transfer, its ends included
 _LIFT_KNOTS = (9, 17, 33)      # knots along each lift, both ends included: more until the spline keeps to the axis
 _PROJECT_ROUNDS = 30
@@ -71,7 +78,8 @@ SHAPE_LIFT_SHARE = 0.25  # of the shaped link's time: each end's part along the 
 @dataclass(frozen=True, eq=False)
 class Link:
     """The move from the end of one course to the start of the next, the smallest clearance on it (m; None
-    without collision geometry) and its pair, the lift height (m), the link's lower bound (s), how far a
+    without collision geometry) and its pair, the lift height (m: the cell's link lift, or approach_mm or more
+    where that collides or is slow), the link's lower bound (s), how far a
     straight joint move between its knots strays from it at most (m, :func:`chord_deviation`) and whether it
     was shaped anew (:func:`~fiberpost.ply.fastest.fastest`)."""
 
@@ -117,8 +125,8 @@ def plan_link(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, scene: Scene |
 
     accept = None if scene is None else clear
     bound = link_bound(cell, q_end, q_start)
-    for factor in LIFTS if cell.approach > 0 else (0.0,):
-        lift = factor * cell.approach
+    found = None
+    for lift in lift_heights(cell):
         failures = []
         for way in _ways(cell, q_end, q_start, lift, accept, failures):
             try:
@@ -126,10 +134,32 @@ def plan_link(cell: Cell, q_end: np.ndarray, q_start: np.ndarray, scene: Scene |
             except _Collides as exc:
                 failures.append(str(exc))
                 continue
-            return Link(traj, best, pair, lift, bound, chord, shaped)
-        problems.append(f"lifted {lift * 1000:.0f} mm: {failures[0]} ({len(failures)} ways tried)")
-    raise PlanningError(f"link {label}: no clear linking move; " + "; ".join(problems)
-                        + "; move the fixture or change the course order")
+            if found is None or traj.duration < found.duration:
+                found = Link(traj, best, pair, lift, bound, chord, shaped)
+            break
+        else:
+            problems.append(f"lifted {lift * 1000:.0f} mm: {failures[0]} ({len(failures)} ways tried)")
+        # A clear link within SHAPE_ABOVE times its bound stands, as does any at approach_mm or higher; one
+        # slower at the link lift (a detour, where approach_mm may pass straight) is tried at approach_mm too,
+        # and the faster kept.
+        if found is not None and (found.duration <= SHAPE_ABOVE * bound or lift >= cell.approach):
+            break
+    if found is None:
+        raise PlanningError(f"link {label}: no clear linking move; " + "; ".join(problems)
+                            + "; move the fixture or change the course order")
+    return found
+
+
+def lift_heights(cell: Cell) -> tuple[float, ...]:
+    """The lift heights (m) a link tries, in order: the link lift (:attr:`~fiberpost.cell.Cell.link_lift`), then
+    LIFTS times approach_mm, each higher than the one before; none (0) for a planar arm without an approach."""
+    if cell.approach <= 0:
+        return (0.0,)
+    heights = [cell.link_lift]
+    for factor in LIFTS:
+        if factor * cell.approach > heights[-1]:
+            heights.append(factor * cell.approach)
+    return tuple(heights)
 
 
 def in_plane(cell: Cell) -> bool:
@@ -562,12 +592,12 @@ def _values(cell: Cell, q: np.ndarray) -> str:
 
 
 def _in_lift(cell: Cell, q: np.ndarray) -> np.ndarray:
-    """Samples whose TCP is within approach_mm of either end (the first and last of q), where the roller may
-    still touch the part."""
-    from ..check import reached_points
+    """Samples whose TCP is within the link lift of either end (the first and last of q), where the roller may
+    still touch the part (:func:`~fiberpost.check.in_lift`)."""
+    from ..check import in_lift, reached_points
 
     p = reached_points(cell, q)
-    return (np.linalg.norm(p - p[0], axis=-1) < cell.approach) | (np.linalg.norm(p - p[-1], axis=-1) < cell.approach)
+    return in_lift(cell, p, p[[0, -1]])
 
 
 def _collides(q: np.ndarray, in_lift: np.ndarray, scene: Scene, contact: Scene, where) -> tuple[float, str]:
