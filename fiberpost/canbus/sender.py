@@ -126,19 +126,22 @@ def send_to_drive(frames: list[Frame], settings: StreamSettings, interface: str,
         courses = (StreamCourse(0, max(1, enabled - int(round(SETTLE_S / settings.cycle)))),)
     link = _Link(settings, trigger, tuple(courses), running, ready)
     link.open(interface, channel)
-    previous = None
+    previous = {}
     if threading.current_thread() is threading.main_thread():
-        previous = signal.signal(signal.SIGTERM, _terminated)
+        # SIGINT and SIGTERM only note the cause: the stream stops at the next cycle, where it holds no lock.
+        # (An exception raised by the signal inside python-can's or canopen's send could leave a lock held,
+        # and the quick stop's own send then waited for it for ever.)
+        for signum in _SIGNALS:
+            previous[signum] = signal.signal(signum, link.on_signal)
     try:
         return link.run(words, targets, trigger_timeout, report or (lambda line: None))
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
         link.close()
 
 
-def _terminated(signum, frame) -> None:
-    raise _Stop("terminated (SIGTERM)")
+_SIGNALS = {signal.SIGINT: "interrupted (SIGINT)", signal.SIGTERM: "terminated (SIGTERM)"}
 
 
 def check_trigger(trigger: Trigger, s: StreamSettings, source: str = "start trigger") -> None:
@@ -198,6 +201,7 @@ class _Link:
         self.alarm: str | None = None           # an EMCY, from the notifier thread
         self.triggers = 0                       # triggers seen since NMT start, from the notifier thread
         self.used = 0                           # of them, those that started a course
+        self.signalled: str | None = None       # SIGINT or SIGTERM came: the cause, raised at the next cycle
         self._trigger_last: bytes | None = None  # the last frame on the trigger's identifier since NMT start
         self.armed = False
         self.started = False                    # NMT start sent: PDOs count
@@ -365,9 +369,18 @@ class _Link:
                            f"0x{word:02X}; statusword "
                            f"{'none' if self.statusword is None else f'0x{self.statusword:04X}'}")
 
+    def on_signal(self, signum: int, frame) -> None:
+        """A signal handler: the cause noted, the stop made at the next cycle or wait (:meth:`_signalled`)."""
+        self.signalled = _SIGNALS.get(signum, f"signal {signum}")
+
+    def _signalled(self) -> None:
+        if self.signalled is not None:
+            raise _Stop(self.signalled)
+
     def _wait(self, done: Callable[[], bool], timeout: float, failure: str) -> None:
         end = time.perf_counter() + timeout
         while not done():
+            self._signalled()
             if time.perf_counter() > end:
                 raise _Stop(failure)
             time.sleep(0.001)
@@ -390,6 +403,7 @@ class _Link:
         elif now > self._next + self.s.cycle:
             self._next = now
         self._next += self.s.cycle
+        self._signalled()
         self._check()
 
     def _cycle(self, word: int, target: int, in_course: bool) -> None:
