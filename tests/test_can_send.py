@@ -171,20 +171,30 @@ def test_a_drive_that_does_not_enable_is_named_with_its_state(stream, channel):
         assert drive.positions == [] and drive.controlwords[-1] == co.QUICK_STOP
 
 
+STARVED = "no TPDO1 (statusword) from node 1"
+"""What the sender says when the emulated drive's thread, or its own, ran late on a loaded machine while it enabled
+the drive (CI saw 0.235 s without a TPDO): not the timeout this test plays, so it plays it again (at most 3 times)."""
+
+
 def test_no_trigger_times_out_at_the_start_and_other_frames_do_not_start_it(stream, channel):
     settings, _, targets = stream
-    with DriveEmulator(channel, settings.node_id) as drive:
-        future = _send(stream, channel, trigger_timeout=0.3)
-        wait_for(lambda: drive.status == co.OPERATION_ENABLED)
-        _frame(channel, 0x1F0, b"\x00")                           # the output off
-        _frame(channel, 0x1F1, b"\x01")                           # another identifier
-        message = sender_error(future)
-        time.sleep(0.02)
-        assert message == ("no start trigger 1F0#01 on the bus within 0.3 s; stopped while waiting for the start "
-                           f"trigger, before the course (set point "
-                           f"{math.degrees(targets[0] / settings.increments_per_rad):.4f} deg of E1, the start); "
-                           "quick stop sent (controlword 0x0002)")
-        assert set(drive.positions) == {targets[0]} and drive.status == co.QUICK_STOP_ACTIVE
+    for attempt in range(3):
+        with DriveEmulator(f"{channel}-{attempt}", settings.node_id) as drive:
+            future = _send(stream, f"{channel}-{attempt}", trigger_timeout=0.3)
+            wait_for(lambda: drive.status == co.OPERATION_ENABLED or future.done())
+            _frame(f"{channel}-{attempt}", 0x1F0, b"\x00")                # the output off
+            _frame(f"{channel}-{attempt}", 0x1F1, b"\x01")                # another identifier
+            message = sender_error(future)
+            time.sleep(0.02)
+            if message.startswith(STARVED) and "while enabling the drive" in message:
+                continue
+            assert message == ("no start trigger 1F0#01 on the bus within 0.3 s; stopped while waiting for the "
+                               f"start trigger, before the course (set point "
+                               f"{math.degrees(targets[0] / settings.increments_per_rad):.4f} deg of E1, the "
+                               "start); quick stop sent (controlword 0x0002)")
+            assert set(drive.positions) == {targets[0]} and drive.status == co.QUICK_STOP_ACTIVE
+            return
+    pytest.fail("the drive's or the sender's thread ran late three times in a row: " + message)
 
 
 def test_no_drive_on_the_bus_is_one_error_naming_the_first_write(stream, channel):
