@@ -167,26 +167,33 @@ def node_number(value: Any) -> int | None:
 
 def _distinct(path: Path, drives: list[Drive]) -> None:
     """No two drives with one node id, nor one RPDO1 identifier (0x200 + node unless rpdo_cob_id)."""
-    nodes: dict[int, Drive] = {}
+    def rpdo(d: Drive) -> int | None:
+        node, cob = node_number(d.get("node_id")), d.get("rpdo_cob_id")
+        return cob if isinstance(cob, int) and not isinstance(cob, bool) else (None if node is None else 0x200 + node)
+
+    clash = _first_clash(drives, lambda d: node_number(d.get("node_id")))
+    if clash is not None:
+        node, first, d = clash
+        raise _fail(path, f"{d.where} node_id", f"{node} is also {first.where} node_id: every drive "
+                    "is a node of its own on the bus (give each a distinct node id, 1..127)")
+    clash = _first_clash(drives, rpdo)
+    if clash is not None:
+        cob, first, d = clash
+        raise _fail(path, f"{d.where} rpdo_cob_id", f"0x{cob:03X} is also the RPDO1 of {first.where}: "
+                    "every drive needs an RPDO1 identifier of its own on the bus")
+
+
+def _first_clash(drives: list[Drive], key) -> tuple[int, Drive, Drive] | None:
+    """The first drive whose ``key`` (None: not checked) an earlier one has: (key, the earlier, the drive)."""
+    seen: dict[int, Drive] = {}
     for d in drives:
-        node = node_number(d.get("node_id"))
-        if node is None:
+        k = key(d)
+        if k is None:
             continue
-        if node in nodes:
-            raise _fail(path, f"{d.where} node_id", f"{node} is also {nodes[node].where} node_id: every drive "
-                        "is a node of its own on the bus (give each a distinct node id, 1..127)")
-        nodes[node] = d
-    rpdos: dict[int, Drive] = {}
-    for d in drives:
-        node = node_number(d.get("node_id"))
-        cob = d.get("rpdo_cob_id")
-        cob = cob if isinstance(cob, int) and not isinstance(cob, bool) else (None if node is None else 0x200 + node)
-        if cob is None:
-            continue
-        if cob in rpdos:
-            raise _fail(path, f"{d.where} rpdo_cob_id", f"0x{cob:03X} is also the RPDO1 of {rpdos[cob].where}: "
-                        "every drive needs an RPDO1 identifier of its own on the bus")
-        rpdos[cob] = d
+        if k in seen:
+            return k, seen[k], d
+        seen[k] = d
+    return None
 
 
 def drive_for(cell: "Cell", axis: str | None = None) -> Drive:

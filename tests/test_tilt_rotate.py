@@ -100,7 +100,8 @@ def _meridian(path: Path, radius_mm: float, half_deg: float) -> None:
     lines = ["x,y,z,a,b,c"]
     for theta in np.arange(-half_deg, half_deg + 1e-9, 1.0):
         r = math.radians(theta)
-        lines.append(f"{radius_mm * math.sin(r):.6f},0.000000,{radius_mm * math.cos(r):.6f},0.000000,{theta:.6f},0.000000")
+        x, z = radius_mm * math.sin(r), radius_mm * math.cos(r)
+        lines.append(f"{x:.6f},0.000000,{z:.6f},0.000000,{theta:.6f},0.000000")
     path.write_text("\n".join(lines) + "\n")
 
 

@@ -665,7 +665,8 @@ def _build(path: CoursePath):
     return build_trajectory(path.cell, path.task, path, path.layers)
 
 
-def _floor_variant(cell: Cell, task: Task, dp: DPPlan, options: PlanOptions, clear=None):
+def _floor_variant(cell: Cell, task: Task, dp: DPPlan, options: PlanOptions,
+                   clear: Callable[[np.ndarray], np.ndarray] | None = None):
     """DP with the lay-up floor on every segment's time (the course between two layers at its lay-up speed),
     then smoothed (or None)."""
     limits = segment_speed_limits(cell.layup_speed, task)
